@@ -23,9 +23,10 @@ $(STAMP): setup.py requirements/runtime.txt requirements/tests.txt
 	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-# The demo (about 5 minutes on 2 CPU cores): data -> infos -> semantic cache (tiny random-init
-# teacher) -> stage 1 (baseline) -> stage 2 (TGRIP, loads stage 1) -> IoU / VPQ of both on the
-# held-out scene. See configs/demo/demo_{baseline,tgrip}.py for what it shows and what it cannot.
+# The demo (about 6.5 minutes on 2 CPU cores after set-up): data -> infos -> semantic cache (tiny
+# random-init teacher) -> stage 1 (baseline) -> stage 2 (TGRIP, loads stage 1) -> IoU / VPQ of
+# both on the held-out scene -> pictures of the stage-2 checkpoint (work_dirs/demo_tgrip/
+# pictures). See configs/demo/demo_{baseline,tgrip}.py for what it shows and what it cannot.
 # Re-runs: data, infos and the cache are kept; training runs with --resume, so a finished stage
 # is not trained again (an interrupted one continues); `make clean-demo` starts afresh.
 # The demo configs read data/demo (DEMO is only for the data steps).
@@ -42,8 +43,13 @@ demo: $(STAMP)
 	$(PY) tools/test.py $(DEMO_CFG)/demo_tgrip.py \
 	    "$$(ls -t work_dirs/demo_tgrip/best_bev_vpq_*.pth | head -n 1)" \
 	    --table-out work_dirs/demo_tgrip/results.txt
+	$(PY) tools/visualize.py $(DEMO_CFG)/demo_tgrip.py \
+	    "$$(ls -t work_dirs/demo_tgrip/best_bev_vpq_*.pth | head -n 1)" \
+	    --out-dir work_dirs/demo_tgrip/pictures --num 6 --prompts car truck bus > /dev/null
 	@echo; echo "== TGRIP demo on the held-out scene (in %; tiny data, random-init teacher) =="
 	@cat work_dirs/demo_baseline/results.txt; echo; cat work_dirs/demo_tgrip/results.txt
+	@echo; echo "pictures (cameras, GT | prediction, teacher target | semantic maps):"
+	@ls work_dirs/demo_tgrip/pictures/*.png work_dirs/demo_tgrip/pictures/*.gif
 
 test: $(STAMP)
 	$(PY) -m pytest tests -q

@@ -1,35 +1,11 @@
-# TGRIP with the CLIP ViT-L/14 image teacher (768-d, the paper's best),
-# long range (±50 m at 0.5 m, 200 x 200 cells).
+# TGRIP with the CLIP ViT-L/14 image teacher (768-d, the paper's best), long range (±50 m at 0.5 m,
+# 200 x 200 cells).
 # Paper: Table I "Ours - TGRIP, CLIP-L/14" and Table II "CLIP-L/14", long range.
-#
-# Stage 2 of the paper's recipe: initialised from the stage-1 baseline (`load_from`; the
-# semantic head and the learned loss weights start fresh, nothing is frozen, optimizer and
-# schedule restart), adds the semantic head + SemanticCosineLoss, AdamW + OneCycle at max lr
-# 3e-5 for 40 epochs, effective batch 16 (2 per GPU x 8 GPUs), gradient clip 5; the best
-# checkpoint by bev/vpq. The head is training-only (tools/export.py drops it). Run:
+# The stage-2 recipe (_base_/stage2/tgrip_long.py) with this teacher.
+# Run:
 #     python tools/create_semantic_gt.py configs/tgrip_clipl14_long.py
 #     bash tools/dist_train.sh configs/baseline_long.py 8  # stage 1 -> its stage1.pth
 #     bash tools/dist_train.sh configs/tgrip_clipl14_long.py 8
 #     python tools/test.py configs/tgrip_clipl14_long.py \
 #         work_dirs/tgrip_clipl14_long/best_bev_vpq_epoch_N.pth
-_base_ = ['./_base_/datasets/nus_bev_long.py', './_base_/models/tgrip.py',
-          './_base_/schedules/onecycle_40e_finetune.py', './_base_/default_runtime.py',
-          './_base_/teachers/clip_l14.py']
-
-# The semantic head predicts the teacher's embedding width (read from the teacher config).
-model = dict(bev_grid=_base_.bev_grid,
-             semantic_head=dict(_base_.semantic_head,
-                                embed_dim=_base_.semantic_teacher['embed_dim']))
-# Teacher targets of the present frame, right after GenerateBEVTargets (training only).
-train_pipeline = [
-    *_base_.train_pipeline[:-1],  # images, augmentation, GenerateBEVTargets
-    dict(type='LoadSemanticTargets', cache_root=_base_.semantic_cache['root'],
-         teacher=_base_.semantic_teacher, embed_dim=_base_.semantic_teacher['embed_dim']),
-    _base_.train_pipeline[-1],  # PackBEVInputs
-]
-train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
-
-# Stage-1 initialisation: written by the StageCheckpointHook of `stage1_config` when it ends
-# (tools/train.py stops with a hint if the file is missing).
-stage1_config = 'configs/baseline_long.py'
-load_from = 'work_dirs/baseline_long/stage1.pth'
+_base_ = ['./_base_/stage2/tgrip_long.py', './_base_/teachers/clip_l14.py']

@@ -41,6 +41,8 @@ REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:
     sys.path.insert(0, REPO_ROOT)
 
+from tgrip.utils.semantic_refs import resolve_semantic_refs  # noqa: E402
+
 
 def machine() -> dict:
     import torch
@@ -69,6 +71,7 @@ def bench_data(config: str, workers, windows: int, repeats: int, cfg_options=Non
     cfg = Config.fromfile(config)
     if cfg_options:
         cfg.merge_from_dict(cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     dataset = DATASETS.build(cfg.train_dataloader.dataset)
     n = min(windows, len(dataset))
@@ -130,6 +133,7 @@ def bench_teacher(config: str, workers, crops: int, batch_size: int, repeats: in
     cfg = Config.fromfile(config)
     if cfg_options:
         cfg.merge_from_dict(cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     teacher_cfg = cfg.semantic_teacher.to_dict()
     if device:
         teacher_cfg['device'] = device
@@ -292,6 +296,7 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     cfg = Config.fromfile(config)
     if cfg_options:
         cfg.merge_from_dict(cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     dev = torch.device(device or ('cuda' if torch.cuda.is_available() else 'cpu'))
     name = osp.basename(config)
@@ -385,6 +390,7 @@ def bench_metric(config: str, windows: int, repeats: int, cfg_options=None) -> l
     cfg = Config.fromfile(config)
     if cfg_options:
         cfg.merge_from_dict(cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     grid = cfg.model.get('bev_grid') or cfg.get('bev_grid')
     h, w = bev_grid_size(dict(grid))
     t_out = len(cfg.get('output_frames', (-1, 0, 1, 2, 3, 4)))

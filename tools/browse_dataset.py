@@ -19,6 +19,8 @@ import numpy as np  # noqa: E402
 from mmengine.config import Config, DictAction  # noqa: E402
 from mmengine.registry import init_default_scope  # noqa: E402
 
+from tgrip.utils.semantic_refs import resolve_semantic_refs  # noqa: E402
+
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description='Write pictures of dataset windows')
@@ -100,6 +102,7 @@ def main(argv=None):
     cfg = Config.fromfile(args.config)
     if args.cfg_options:
         cfg.merge_from_dict(args.cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     loader = cfg.train_dataloader if args.split == 'train' else cfg.val_dataloader
     dataset = DATASETS.build(loader.dataset)

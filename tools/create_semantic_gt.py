@@ -35,6 +35,8 @@ if REPO_ROOT not in sys.path:
 
 import torch  # noqa: E402
 
+from tgrip.utils.semantic_refs import resolve_semantic_refs  # noqa: E402
+
 SPLIT_LOADERS = {'train': 'train_dataloader', 'val': 'val_dataloader',
                  'test': 'test_dataloader'}
 DEFAULTS = dict(crop_mode='pad', min_visibility=2, shard_size=64)
@@ -203,6 +205,7 @@ def build_cache(args) -> dict:
     cfg = Config.fromfile(args.config)
     if args.cfg_options:
         cfg.merge_from_dict(args.cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     for key in ('semantic_teacher', 'semantic_cache'):
         if key not in cfg:
             raise KeyError(f'the config {args.config} has no `{key}`; inherit a teacher config, '

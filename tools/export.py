@@ -30,7 +30,8 @@ if REPO_ROOT not in sys.path:
 import torch  # noqa: E402
 from mmengine.config import Config, DictAction  # noqa: E402
 
-from tgrip.utils import load_local_checkpoint, register_all_modules  # noqa: E402
+from tgrip.utils import (load_local_checkpoint, register_all_modules,  # noqa: E402
+                         resolve_semantic_refs)
 
 # meta entries worth keeping (provenance); everything else in meta is training state
 KEEP_META = ('dataset_meta', 'experiment_name', 'epoch', 'iter', 'seed', 'time',
@@ -62,6 +63,7 @@ def load_config(args, ckpt: dict) -> Config:
         cfg = Config.fromstring(text, file_format='.py')
     if args.cfg_options is not None:
         cfg.merge_from_dict(args.cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     return cfg
 
 

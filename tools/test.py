@@ -17,7 +17,7 @@ from mmengine.registry import RUNNERS  # noqa: E402
 from mmengine.runner import Runner  # noqa: E402
 
 from tgrip.utils import (patch_checkpoint_loading, register_all_modules,  # noqa: E402
-                         setup_cpu_distributed)
+                         resolve_semantic_refs, setup_cpu_distributed)
 
 
 def parse_args(argv=None):
@@ -48,6 +48,7 @@ def build_cfg(args) -> Config:
     cfg.launcher = args.launcher
     if args.cfg_options is not None:
         cfg.merge_from_dict(args.cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     if args.work_dir is not None:
         cfg.work_dir = args.work_dir
     elif cfg.get('work_dir', None) is None:
@@ -59,6 +60,9 @@ def build_cfg(args) -> Config:
             raise KeyError('--show-dir needs `default_hooks.visualization` in the config')
         vis_hook['draw'] = True
         vis_hook['test_out_dir'] = args.show_dir
+        if vis_hook.get('semantic'):  # the teacher targets beside the semantic maps
+            from tgrip.visualization.semantic_query import add_semantic_targets
+            add_semantic_targets(cfg)
     return cfg
 
 

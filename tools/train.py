@@ -17,7 +17,7 @@ from mmengine.registry import RUNNERS  # noqa: E402
 from mmengine.runner import Runner, find_latest_checkpoint  # noqa: E402
 
 from tgrip.utils import (patch_checkpoint_loading, register_all_modules,  # noqa: E402
-                         setup_cpu_distributed)
+                         resolve_semantic_refs, setup_cpu_distributed)
 
 
 def parse_args(argv=None):
@@ -53,6 +53,7 @@ def build_cfg(args) -> Config:
     cfg.launcher = args.launcher
     if args.cfg_options is not None:
         cfg.merge_from_dict(args.cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
 
     if args.work_dir is not None:
         cfg.work_dir = args.work_dir

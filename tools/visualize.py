@@ -6,8 +6,10 @@ For every window of the test split (``test_dataloader``; ``--indices`` picks som
 ``DIR/<scene>_<index>_<token>.png``: the 6 present cameras, GT and predicted instances (present
 ego as a black box at its position, each instance its colour, future frames fainter), and, when
 the model has a semantic head, the PCA of its BEV features and the cosine similarity of every
-cell with each prompt's text embedding from the config's ``semantic_teacher`` (text tower). Then
-one ``DIR/<scene>.gif`` per scene over its drawn windows.
+cell with each prompt's text embedding from the config's ``semantic_teacher`` (text tower). When
+the train pipeline has the semantic-GT transform, the test windows get it too and the teacher
+target is drawn beside the prediction on the same PCA basis (``--no-target`` turns it off).
+Then one ``DIR/<scene>.gif`` per scene over its drawn windows.
 """
 import argparse
 import os
@@ -19,6 +21,8 @@ if REPO_ROOT not in sys.path:
     sys.path.insert(0, REPO_ROOT)
 
 from mmengine.config import Config, DictAction  # noqa: E402
+
+from tgrip.utils.semantic_refs import resolve_semantic_refs  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -34,6 +38,8 @@ def parse_args(argv=None):
                         'car"); needs a semantic head and a semantic_teacher in the config')
     parser.add_argument('--scale', type=int, default=3, help='pixels per BEV cell')
     parser.add_argument('--no-gif', action='store_true')
+    parser.add_argument('--no-target', action='store_true',
+                        help='do not load the teacher targets (semantic cache) of the windows')
     parser.add_argument('--device', default='cpu')
     parser.add_argument('--cfg-options', nargs='+', action=DictAction)
     return parser.parse_args(argv)
@@ -66,20 +72,25 @@ def main(argv=None):
     from tgrip.registry import DATASETS
     from tgrip.utils import register_all_modules
     from tgrip.visualization import BEVInstanceVisualizer, write_gif
-    from tgrip.visualization.semantic_query import (present_cameras, prompt_embeddings,
-                                                    semantic_features)
+    from tgrip.visualization.semantic_query import (add_semantic_targets, present_cameras,
+                                                    prompt_embeddings, semantic_features)
 
     register_all_modules(init_default_scope=False)
     cfg = Config.fromfile(args.config)
     if args.cfg_options:
         cfg.merge_from_dict(args.cfg_options)
+    resolve_semantic_refs(cfg)  # late-bound teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     model = load_model(cfg, args.checkpoint, args.device)
+    has_head = getattr(model, 'semantic_head', None) is not None
+    if has_head and not args.no_target and add_semantic_targets(cfg):
+        print("visualize: drawing the teacher targets (the train pipeline's LoadSemanticTargets "
+              'added to the test pipeline)')
     dataset = DATASETS.build(cfg.test_dataloader.dataset)
     indices = args.indices if args.indices is not None else range(min(args.num, len(dataset)))
 
     text = {}
-    if getattr(model, 'semantic_head', None) is not None and args.prompts:
+    if has_head and args.prompts:
         teacher = cfg.get('semantic_teacher')
         teacher = teacher.to_dict() if hasattr(teacher, 'to_dict') else teacher
         text = prompt_embeddings(teacher, args.prompts, args.device)

@@ -10,16 +10,14 @@
 #     python tools/benchmark.py --teacher configs/demo/demo_teacher.py
 _base_ = ['./demo_baseline.py', '../_base_/teachers/tiny.py']
 
-semantic_teacher = _base_.semantic_teacher
-semantic_cache = _base_.semantic_cache
-
-model = dict(semantic_head=dict(_base_.semantic_head, embed_dim=semantic_teacher['embed_dim']))
+# semantic head width and the transform's teacher / cache: late-bound from semantic_teacher /
+# semantic_cache by the tools (tgrip/utils/semantic_refs.py)
+model = dict(semantic_head=_base_.semantic_head)
 # present-frame teacher targets right after GenerateBEVTargets: zero background (Algorithm 1),
 # vehicles without an embedding masked out of the semantic loss (training only)
 train_pipeline = [
     *_base_.train_pipeline[:-1],
-    dict(type='LoadSemanticTargets', cache_root=semantic_cache['root'], teacher=semantic_teacher,
-         background='zeros', missing='ignore', embed_dim=semantic_teacher['embed_dim']),
+    dict(type='LoadSemanticTargets', background='zeros', missing='ignore'),
     _base_.train_pipeline[-1],
 ]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))

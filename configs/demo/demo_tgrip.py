@@ -19,15 +19,14 @@ _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py'
           '../_base_/schedules/onecycle_40e_finetune.py', '../_base_/default_runtime.py',
           '../_base_/teachers/tiny.py']
 
-model = dict(bev_grid=_base_.bev_grid,
-             semantic_head=dict(_base_.semantic_head,
-                                embed_dim=_base_.semantic_teacher['embed_dim']))
+# the semantic head's width and the transform's teacher / cache follow `semantic_teacher` and
+# `semantic_cache` (late-bound by the tools: tgrip/utils/semantic_refs.py)
+model = dict(bev_grid=_base_.bev_grid, semantic_head=_base_.semantic_head)
 
 # as demo_baseline.py (no BEV rigid augmentation), plus the teacher targets of the present frame
 train_pipeline = [
     *[t for t in _base_.train_pipeline if t['type'] not in ('BEVRigidAug', 'PackBEVInputs')],
-    dict(type='LoadSemanticTargets', cache_root=_base_.semantic_cache['root'],
-         teacher=_base_.semantic_teacher, embed_dim=_base_.semantic_teacher['embed_dim']),
+    dict(type='LoadSemanticTargets'),
     dict(type='PackBEVInputs'),
 ]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))

@@ -1,5 +1,5 @@
 """tools/benchmark.py --teacher: crops/s and bytes per embedding on the demo data."""
-from teacher_fixtures import DEMO_TEACHER_CFG, load_tool
+from tests.fixtures.teacher_fixtures import DEMO_TEACHER_CFG, load_tool
 
 
 def test_benchmark_teacher_section(demo_dataroot, tmp_path, capsys):

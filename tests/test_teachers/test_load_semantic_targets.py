@@ -10,11 +10,12 @@ import torch
 from mmengine.config import Config
 from mmengine.registry import init_default_scope
 
-from teacher_fixtures import DEMO_TEACHER_CFG, TINY_TEACHER, demo_cache, store_of
+from tests.fixtures.teacher_fixtures import DEMO_TEACHER_CFG, TINY_TEACHER, demo_cache, store_of
 from tgrip.datasets.transforms import LoadSemanticTargets
 from tgrip.models.losses import SemanticCosineLoss
 from tgrip.registry import DATASETS
 from tgrip.teachers import SemanticCache, SemanticCacheNotFoundError, TeacherMismatchError
+from tgrip.utils import resolve_semantic_refs
 
 
 @pytest.fixture(scope='module')
@@ -105,11 +106,13 @@ def test_demo_train_pipeline_packs_targets_the_loss_understands(demo_dataroot, c
     """configs/demo/demo_teacher.py end to end (images, BEV augmentation, packing), and the
     loss contract: a prediction equal to the gathered target has zero foreground loss."""
     cfg = Config.fromfile(DEMO_TEACHER_CFG)
+    cfg.semantic_cache.root = cache_root  # reaches the transform through the late binding
+    resolve_semantic_refs(cfg)
     init_default_scope('tgrip')
     ds_cfg = cfg.train_dataloader.dataset
     ds_cfg.data_root = demo_dataroot
     step = next(s for s in ds_cfg.pipeline if s['type'] == 'LoadSemanticTargets')
-    step['cache_root'] = cache_root
+    assert step['cache_root'] == cache_root and step['embed_dim'] == 32
     np.random.seed(1)
     ds = DATASETS.build(ds_cfg)
     sample = ds[0]['data_samples']
@@ -155,10 +158,11 @@ def test_teacher_mismatch_is_a_clear_error_before_training(tmp_path, demo_dataro
         LoadSemanticTargets(str(tmp_path / 'empty'), TINY_TEACHER)
     # building the dataset (what the Runner does before the first iteration) fails
     init_default_scope('tgrip')
-    cfg = Config.fromfile(DEMO_TEACHER_CFG).train_dataloader.dataset
+    cfg = Config.fromfile(DEMO_TEACHER_CFG)
+    cfg.merge_from_dict({'semantic_cache.root': cache_root, 'semantic_teacher.init_seed': 1})
+    resolve_semantic_refs(cfg)  # as the tools do after --cfg-options
+    cfg = cfg.train_dataloader.dataset
     cfg.data_root = demo_dataroot
-    step = next(s for s in cfg.pipeline if s['type'] == 'LoadSemanticTargets')
-    step.update(cache_root=cache_root, teacher=other)
     with pytest.raises(TeacherMismatchError):
         DATASETS.build(cfg)
 

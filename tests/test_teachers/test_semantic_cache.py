@@ -14,8 +14,8 @@ import torch
 from PIL import Image
 
 from conftest import REPO_ROOT
-from teacher_fixtures import (TINY_TEACHER, demo_cache, load_tool, result_bytes, store_of,
-                              tool_args)
+from tests.fixtures.teacher_fixtures import (TINY_TEACHER, demo_cache, load_tool, result_bytes,
+                                             store_of, tool_args)
 from tgrip.registry import TEACHERS
 from tgrip.teachers import (SemanticCache, SemanticCacheError, SemanticCacheWriter,
                             TeacherMismatchError, plan_sample, square_crop)

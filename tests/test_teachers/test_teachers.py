@@ -10,7 +10,7 @@ from mmengine.config import Config
 from PIL import Image
 
 from conftest import REPO_ROOT
-from teacher_fixtures import TINY_TEACHER
+from tests.fixtures.teacher_fixtures import TINY_TEACHER
 from tgrip.registry import TEACHERS
 from tgrip.teachers import (CATEGORY_PROMPTS, FusedTeacher, OpenCLIPImageTeacher,
                             OpenCLIPTextTeacher, describe_teacher)

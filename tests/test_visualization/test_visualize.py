@@ -10,6 +10,7 @@ from mmengine.config import Config
 from PIL import Image
 
 from conftest import REPO_ROOT
+from tgrip.utils import resolve_semantic_refs
 from tgrip.visualization import (EGO_SIZE, cosine_similarity_map, ego_box_pixels, pca_rgb,
                                  render_instance_future, write_gif)
 
@@ -77,7 +78,7 @@ def random_ckpt(tmp_path_factory):
 
     from tgrip.registry import MODELS
     init_default_scope('tgrip')
-    cfg = Config.fromfile(DEMO_TEACHER)
+    cfg = resolve_semantic_refs(Config.fromfile(DEMO_TEACHER))
     torch.manual_seed(0)
     model = MODELS.build(cfg.model)
     path = tmp_path_factory.mktemp('vis_ckpt') / 'random.pth'
@@ -103,6 +104,56 @@ def test_visualize_tool_writes_pngs_and_gif(demo_dataroot, random_ckpt, tmp_path
     assert img.shape[1] >= 3 * 3 * w and img.shape[0] > 2 * 3 * h
 
 
+def _panel_titles(vis, semantic, target):
+    """The titles the visualizer writes on its semantic panels (label() intercepted)."""
+    from tgrip.visualization import bev_visualizer
+    titles, real = [], bev_visualizer.label
+
+    def spy(img, text, *args, **kwargs):
+        titles.append(text)
+        return real(img, text, *args, **kwargs)
+    bev_visualizer.label = spy
+    try:
+        vis.semantic_panels(semantic, target=target)
+    finally:
+        bev_visualizer.label = real
+    return titles
+
+
+def test_target_panel_shares_the_pca_basis():
+    """Teacher target and prediction on one basis: a prediction equal to the target (up to a
+    positive scale per cell) gets exactly the target's colours and cosine 1.00."""
+    from mmengine.structures import BaseDataElement
+
+    from tgrip.visualization import BEVInstanceVisualizer, semantic_target_map
+    index = np.zeros((6, 6), np.int64)
+    index[1:3, 1:3], index[3:5, 3:6] = 1, 2
+    ignore = np.zeros((6, 6), bool)
+    ignore[0, 5] = True
+    table = np.array([[0, 0, 0], [1, 0, 0], [0, 0.6, 0.8]], np.float32)
+    sample = BaseDataElement(gt_semantic_index=torch.as_tensor(index),
+                             gt_semantic_table=torch.as_tensor(table),
+                             gt_semantic_ignore=torch.as_tensor(ignore))
+    target = semantic_target_map(sample)
+    dense, _, _ = target
+    assert dense.shape == (3, 6, 6) and np.allclose(dense[:, 4, 4], table[2])
+    pred = dense * np.linspace(0.5, 3.0, 36).reshape(1, 6, 6).astype(np.float32)
+    vis = BEVInstanceVisualizer(name='test_target_panel', scale=8)
+    panels = vis.semantic_panels(torch.as_tensor(pred), target=target)
+    assert len(panels) == 3  # target, prediction there, full-map PCA
+    # colour of each cell at its centre pixel; rows 0-1 carry the panel's label
+    cells = [p[4::8, 4::8][2:] for p in panels]
+    tgt, there = cells[0], cells[1]
+    assert tgt.shape == (4, 6, 3)
+    assert (tgt == there).all()
+    lower = index[2:]
+    assert (tgt[lower == 0] == 255).all()  # background white
+    assert (tgt[lower == 1][0] != tgt[lower == 2][0]).any()  # two embeddings, two colours
+    assert not (tgt[lower == 2] == 255).all(-1).any()
+    assert 'cos 1.00' in _panel_titles(vis, torch.as_tensor(pred), target)[1]
+    assert semantic_target_map(BaseDataElement()) is None
+
+
 def test_show_dir_writes_pictures(demo_dataroot, random_ckpt, tmp_path):
     tool = _load_tool('test')
     work = tmp_path / 'work'
@@ -114,3 +165,56 @@ def test_show_dir_writes_pictures(demo_dataroot, random_ckpt, tmp_path):
     gifs = glob.glob(str(work / '*' / 'pics' / '*.gif'))
     assert len(pngs) == 1 and len(gifs) == 1, (pngs, gifs)
     assert _colours(pngs[0]) > 2
+
+
+def test_pictures_of_a_trained_stage2_checkpoint(demo_dataroot, tmp_path_factory, tmp_path):
+    """The demo chain in miniature: tools/train.py trains the stage-2 demo model (semantic head,
+    tiny teacher cache) for one epoch, then tools/visualize.py draws that checkpoint with the
+    teacher targets; every panel is there and non-trivial."""
+    import subprocess
+    import sys
+
+    from tests.fixtures.teacher_fixtures import demo_cache
+    cache = demo_cache(tmp_path_factory, demo_dataroot)
+    work = tmp_path / 'stage2'
+    cfg = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_stage2.py')
+    # the cache root reaches LoadSemanticTargets through the tools' late binding
+    opts = demo_options(demo_dataroot) + [f'semantic_cache.root={cache}']
+    out = subprocess.run([sys.executable, osp.join(REPO_ROOT, 'tools', 'train.py'), cfg,
+                          '--work-dir', str(work), '--cfg-options', *opts], cwd=REPO_ROOT,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, (out.stdout + out.stderr)[-4000:]
+    ckpt = work / 'epoch_1.pth'
+    assert ckpt.is_file()
+
+    tool = _load_tool('visualize')
+    pics = tmp_path / 'pics'
+    written = tool.main([cfg, str(ckpt), '--out-dir', str(pics), '--indices', '0', '1',
+                         '--prompts', 'car', 'truck', '--cfg-options', *opts])
+    pngs = sorted(p for p in written if p.endswith('.png'))
+    gifs = [p for p in written if p.endswith('.gif')]
+    assert len(pngs) == 2 and len(gifs) == 1
+    with Image.open(gifs[0]) as gif:
+        assert gif.n_frames == 2
+    from tgrip.geometry.bev_grid import bev_grid_size
+    h, w = bev_grid_size(dict(Config.fromfile(cfg).model.bev_grid))
+    for path in pngs:
+        img = np.asarray(Image.open(path).convert('RGB'))
+        # bottom row: teacher target | prediction there | PCA | 2 similarity maps (3 px/cell)
+        assert img.shape[1] == 5 * 3 * w + 4 * 4, img.shape
+        target = img[-3 * h + 1:-1, 1:3 * w - 1]
+        colours = np.unique(target.reshape(-1, 3), axis=0)
+        white = (target == 255).all(-1).mean()
+        assert len(colours) > 3 and 0.5 < white < 1.0, (len(colours), white)
+        assert _colours(path) > 50
+
+    # tools/test.py --show-dir draws the same pictures through the hook (teacher targets too)
+    _load_tool('test').main([cfg, str(ckpt), '--work-dir', str(tmp_path / 'test'), '--show-dir',
+                             'pics', '--cfg-options', *opts, 'test_dataloader.dataset.indices=2',
+                             'default_hooks.visualization.semantic=True',
+                             'default_hooks.visualization.prompts=[car,truck]'])
+    shown = sorted(glob.glob(str(tmp_path / 'test' / '*' / 'pics' / '*.png')))
+    assert len(shown) == 2, shown
+    for mine, hook in zip(pngs, shown):
+        assert osp.basename(mine).split('_', 1)[1] == osp.basename(hook).split('_', 1)[1]
+        assert np.array_equal(np.asarray(Image.open(mine)), np.asarray(Image.open(hook)))

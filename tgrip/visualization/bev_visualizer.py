@@ -8,8 +8,9 @@
   black box of 4.087 x 1.562 m, every instance in its own colour and its future positions in the
   same colour with increasing transparency (later frames fainter, the present frame on top);
 - optionally the semantic maps of the semantic head: a 3-component PCA of the (D, H, W) features
-  to RGB, and the cosine similarity between every cell and text embeddings of prompts
-  ("where are the trucks?").
+  to RGB (next to the teacher target on the same PCA basis when the sample carries it), and the
+  cosine similarity between every cell and text embeddings of prompts ("where are the
+  trucks?").
 
 Everything is numpy / OpenCV, RGB uint8; BEV layout: row 0 = front, column 0 = left.
 """
@@ -27,7 +28,8 @@ from tgrip.registry import VISUALIZERS
 from .bev_drawing import PALETTE, heatmap, label
 
 __all__ = ['BEVInstanceVisualizer', 'render_instance_future', 'render_camera_strip',
-           'pca_rgb', 'cosine_similarity_map', 'ego_box_pixels', 'write_gif', 'EGO_SIZE']
+           'pca_rgb', 'pca_basis', 'semantic_target_map', 'cosine_similarity_map',
+           'ego_box_pixels', 'write_gif', 'EGO_SIZE']
 
 # nuScenes ego vehicle (Renault Zoe) length x width in metres, as in the authors' pictures.
 EGO_SIZE = (4.087, 1.562)
@@ -108,25 +110,83 @@ def render_camera_strip(imgs, cam_order: Optional[Sequence[str]] = None,
     return np.concatenate(rows, axis=0)
 
 
-def pca_rgb(features, mask=None) -> np.ndarray:
-    """(D, H, W) features -> (H, W, 3) uint8: the first 3 principal components, each min-max
-    scaled to 0..255 (over ``mask`` cells when given, e.g. to ignore background)."""
+def _unit_cells(feats: torch.Tensor) -> torch.Tensor:
+    """(D, H, W) -> the same with every cell scaled to unit norm (zero cells stay zero): the
+    cosine loss ignores the scale, so the pictures do too."""
+    return feats / feats.norm(dim=0, keepdim=True).clamp_min(1e-12)
+
+
+def pca_basis(features, mask=None, unit: bool = True) -> dict:
+    """A 3-component PCA of the (D, H, W) features fitted on the ``mask`` cells (all when None):
+    ``dict(mean (D,), components (3, D), lo (3,), hi (3,), unit)``; lo / hi are the range of
+    the fitted cells along each component. Hand-written (an exact thin SVD in torch) rather than
+    sklearn, which the project does not otherwise need."""
     feats = torch.as_tensor(_np(features), dtype=torch.float64)
-    d, h, w = feats.shape
+    if unit:
+        feats = _unit_cells(feats)
+    d = feats.shape[0]
     x = feats.reshape(d, -1).T  # (HW, D)
-    x = x - x.mean(0, keepdim=True)
-    # a thin SVD (exact) of the centred cells; at most 3 components
-    _, _, v = torch.linalg.svd(x, full_matrices=False)
+    sel = torch.ones(x.shape[0], dtype=torch.bool) if mask is None else \
+        torch.as_tensor(_np(mask).reshape(-1).astype(bool))
+    if not bool(sel.any()):
+        sel = torch.ones(x.shape[0], dtype=torch.bool)
+    fit = x[sel]
+    mean = fit.mean(0)
+    _, _, v = torch.linalg.svd(fit - mean, full_matrices=False)
+    comps = torch.zeros(3, d, dtype=torch.float64)
     k = min(3, v.shape[0])
-    comps = (x @ v[:k].T).numpy()
-    if k < 3:
-        comps = np.concatenate([comps, np.zeros((comps.shape[0], 3 - k))], axis=1)
-    sel = np.ones(h * w, bool) if mask is None else _np(mask).reshape(-1).astype(bool)
-    if not sel.any():
-        sel = np.ones(h * w, bool)
-    lo, hi = comps[sel].min(0), comps[sel].max(0)
-    rgb = np.clip((comps - lo) / np.maximum(hi - lo, 1e-12), 0, 1)
+    comps[:k] = v[:k]
+    proj = (fit - mean) @ comps.T
+    return dict(mean=mean, components=comps, lo=proj.min(0).values, hi=proj.max(0).values,
+                unit=unit)
+
+
+def pca_rgb(features, mask=None, basis: Optional[dict] = None, unit: bool = False) -> np.ndarray:
+    """(D, H, W) features -> (H, W, 3) uint8: the first 3 principal components, each min-max
+    scaled to 0..255.
+
+    Without ``basis`` the PCA is fitted here (on the ``mask`` cells when given, e.g. to ignore
+    background; ``unit`` normalises every cell first). With a ``basis`` from :func:`pca_basis`
+    (e.g. fitted on the teacher targets) the features are projected on it and scaled by its
+    range, so two maps drawn with one basis have comparable colours.
+    """
+    if basis is None:
+        basis = pca_basis(features, mask, unit)
+    feats = torch.as_tensor(_np(features), dtype=torch.float64)
+    if basis['unit']:
+        feats = _unit_cells(feats)
+    d, h, w = feats.shape
+    proj = (feats.reshape(d, -1).T - basis['mean']) @ basis['components'].T  # (HW, 3)
+    span = basis['hi'] - basis['lo']
+    # a component without spread (fewer than 4 distinct fitted vectors) is rounding noise: grey
+    flat = span <= 1e-6 * span.max().clamp_min(1e-12)
+    rgb = ((proj - basis['lo']) / torch.where(flat, torch.ones_like(span), span)).clamp(0, 1)
+    rgb[:, flat] = 0.5
+    rgb = rgb.numpy()
     return (rgb.reshape(h, w, 3) * 255).round().astype(np.uint8)
+
+
+def semantic_target_map(data_sample):
+    """The teacher target of a data sample packed with the semantic-GT transform:
+    ``((D, H, W) float32 map = table[index], (H, W) int64 index, (H, W) bool ignore)``, or None
+    when the sample has no ``gt_semantic_index`` / ``gt_semantic_table``."""
+    if data_sample is None or 'gt_semantic_index' not in data_sample or \
+            'gt_semantic_table' not in data_sample:
+        return None
+    index = _np(data_sample.gt_semantic_index).astype(np.int64)
+    table = _np(data_sample.gt_semantic_table).astype(np.float32)
+    ignore = _np(data_sample.gt_semantic_ignore).astype(bool) \
+        if 'gt_semantic_ignore' in data_sample else np.zeros(index.shape, bool)
+    return np.moveaxis(table[index], -1, 0), index, ignore
+
+
+def cosine_similarity_cells(features, other) -> np.ndarray:
+    """Two (D, H, W) maps -> (H, W) cosine similarity of every cell (0 where either is zero)."""
+    a = torch.as_tensor(_np(features), dtype=torch.float32)
+    b = torch.as_tensor(_np(other), dtype=torch.float32)
+    if a.shape != b.shape:
+        raise ValueError(f'feature maps differ in shape: {tuple(a.shape)} vs {tuple(b.shape)}')
+    return torch.nn.functional.cosine_similarity(a, b, dim=0, eps=1e-12).numpy()
 
 
 def cosine_similarity_map(features, text_embedding) -> np.ndarray:
@@ -224,15 +284,41 @@ class BEVInstanceVisualizer(Visualizer):
         return panels
 
     def semantic_panels(self, semantic, text_embeddings: Optional[Dict[str, np.ndarray]] = None,
-                        mask=None) -> List[np.ndarray]:
-        """PCA of the (D, H, W) semantic features and one similarity heatmap per prompt."""
+                        mask=None, target=None) -> List[np.ndarray]:
+        """PCA of the (D, H, W) semantic features and one similarity heatmap per prompt.
+
+        With ``target`` (:func:`semantic_target_map` of the sample) two panels come first: the
+        teacher target, PCA fitted on its vehicle cells (>= 2 distinct embeddings), and the
+        prediction on those cells projected on the same basis (same colour = same direction in
+        the teacher's space), titled with the mean cosine similarity there. Background is
+        white, vehicle cells without an embedding (ignored by the loss) grey. The full-map PCA
+        of the prediction (its own basis, every cell) follows, as in the paper's Fig. 6.
+        """
         up = lambda im: cv2.resize(im, None, fx=self.scale, fy=self.scale,  # noqa: E731
                                    interpolation=cv2.INTER_NEAREST)
-        panels = [_frame(label(up(pca_rgb(semantic, mask)), 'semantic PCA'))]
-        lo, hi = self.similarity_range
-        for prompt, emb in (text_embeddings or {}).items():
-            sim = cosine_similarity_map(semantic, emb)
-            panels.append(_frame(label(up(heatmap(sim, lo, hi)), f'sim: {prompt}')))
+        panels, basis = [], None
+        if target is not None:
+            t_map, index, ignore = target
+            fg = index > 0
+            if len(np.unique(index[fg])) >= 2:
+                basis = pca_basis(t_map, fg, unit=True)
+                pic = pca_rgb(t_map, basis=basis)
+                pic[~fg] = 255
+                pic[ignore] = 190
+                panels.append(_frame(label(up(pic), 'teacher target PCA')))
+                if semantic is not None:  # the prediction where the target is defined
+                    pic = pca_rgb(semantic, basis=basis)
+                    pic[~fg] = 255
+                    pic[ignore] = 190
+                    cos = cosine_similarity_cells(semantic, t_map)[fg].mean()
+                    panels.append(_frame(label(up(pic), f'predicted there, cos {cos:.2f}')))
+        if semantic is not None:
+            panels.append(_frame(label(up(pca_rgb(semantic, mask, unit=True)),
+                                       'semantic PCA')))
+            lo, hi = self.similarity_range
+            for prompt, emb in (text_embeddings or {}).items():
+                sim = cosine_similarity_map(semantic, emb)
+                panels.append(_frame(label(up(heatmap(sim, lo, hi)), f'sim: {prompt}')))
         return panels
 
     def compose(self, data_sample, cameras=None, semantic=None, text_embeddings=None,
@@ -245,8 +331,9 @@ class BEVInstanceVisualizer(Visualizer):
         instances = self.instance_panels(data_sample, draw_gt, draw_pred)
         if instances:  # GT | prediction
             rows.append(hstack(instances))
-        if semantic is not None:  # PCA | similarity per prompt
-            rows.append(hstack(self.semantic_panels(semantic, text_embeddings)))
+        if semantic is not None:  # [teacher target PCA |] PCA | similarity per prompt
+            rows.append(hstack(self.semantic_panels(semantic, text_embeddings,
+                                                    target=semantic_target_map(data_sample))))
         if not rows:
             raise ValueError('BEVInstanceVisualizer: nothing to draw (no cameras, instance maps '
                              'or semantic features)')

@@ -6,15 +6,9 @@
 #     model = dict(bev_grid=_base_.bev_grid)
 # The short range also sets model.postprocess.nms_kernel=13 (the authors' value).
 #
-# Stage 2 (TGRIP proper) adds the semantic head with the teacher's embedding width, read from the
-# same `semantic_teacher` variable that tools/create_semantic_gt.py reads (never typed twice):
-#     semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-L-14',
-#                             pretrained='openai', embed_dim=768)
-#     model = dict(bev_grid=_base_.bev_grid,
-#                  semantic_head=dict(_base_.semantic_head,
-#                                     embed_dim=semantic_teacher['embed_dim']))
-# (a child that swaps the teacher re-binds `semantic_teacher` and repeats that `model` line:
-# mmengine does not propagate a re-bound variable into dicts built from it).
+# Stage 2 (TGRIP proper) adds the semantic head (configs/_base_/stage2/): its embed_dim is left
+# unset and filled from the top-level `semantic_teacher` by every tool (late binding,
+# tgrip/utils/semantic_refs.py), so the teacher's width is never typed twice.
 
 # Recipe of the semantic head (TGRIP_FACTS §3.9), without embed_dim (see above).
 semantic_head = dict(type='SemanticHead', in_channels=128, num_frames=3, hidden_channels=1024,

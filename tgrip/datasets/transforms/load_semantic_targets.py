@@ -63,20 +63,29 @@ class LoadSemanticTargets(BaseTransform):
       (``missing='ignore'``; all False otherwise).
 
     Args:
-        cache_root (str): ``semantic_cache['root']`` of the config.
-        teacher (dict): the config's ``semantic_teacher`` (identity check; nothing is built).
+        cache_root (str): ``semantic_cache['root']`` of the config (configs leave it unset and
+            the tools fill it: :func:`tgrip.utils.resolve_semantic_refs`).
+        teacher (dict): the config's ``semantic_teacher`` (identity check; nothing is built;
+            filled the same way).
         background (str): ``'zeros'`` | ``'text'``.
         missing (str): ``'ignore'`` | ``'background'``.
         embed_dim (int, optional): the semantic head's output width, checked against the cache.
     """
 
     def __init__(self,
-                 cache_root: str,
-                 teacher: dict,
+                 cache_root: Optional[str] = None,
+                 teacher: Optional[dict] = None,
                  background: str = 'zeros',
                  missing: str = 'ignore',
                  embed_dim: Optional[int] = None):
         from tgrip.teachers import SemanticCache, SemanticCacheError
+        if cache_root is None or teacher is None:
+            unset = [k for k, v in (('cache_root', cache_root), ('teacher', teacher)) if v is None]
+            raise ValueError(f'LoadSemanticTargets: {" and ".join(unset)} not set. Configs leave '
+                             'them to the tools, which fill them from the top-level '
+                             'semantic_cache / semantic_teacher; a script that builds the '
+                             'pipeline itself calls tgrip.utils.resolve_semantic_refs(cfg) '
+                             'first')
         if background not in _BACKGROUNDS:
             raise ValueError(f'LoadSemanticTargets: background must be one of {_BACKGROUNDS}, '
                              f'got {background!r}')

@@ -1,0 +1,73 @@
+"""Late binding of the semantic teacher in configs.
+
+A config names its teacher once, in the top-level variables ``semantic_teacher`` (a TEACHERS
+config) and ``semantic_cache`` (``root``, ``dtype``). mmengine resolves ``_base_.x`` references
+when a file is read, so a child config or ``--cfg-options semantic_teacher.model_name=...`` that
+re-binds the teacher would not reach copies made in a base file. Configs therefore leave three
+fields unset and every tool fills them from the top level after ``--cfg-options`` are merged:
+
+- ``model.semantic_head.embed_dim`` <- ``semantic_teacher['embed_dim']``;
+- in every ``LoadSemanticTargets`` step (any pipeline): ``teacher`` <- ``semantic_teacher``,
+  ``cache_root`` <- ``semantic_cache['root']``, ``embed_dim`` <- the head's width.
+
+Values a config sets explicitly are kept. A teacher is swapped by config alone: a child that
+re-binds ``semantic_teacher`` (``_base_ = [stage-2 recipe, teacher]``, see configs/ablations/),
+or ``--cfg-options semantic_teacher.embed_dim=768 semantic_cache.root=...`` on any tool.
+Hand-written: mmengine has no late-bound variables in its (non-lazy) config files.
+"""
+from typing import Iterator
+
+__all__ = ['resolve_semantic_refs', 'SEMANTIC_TARGET_TYPES']
+
+SEMANTIC_TARGET_TYPES = ('LoadSemanticTargets', 'tgrip.LoadSemanticTargets')
+
+
+def _plain(value):
+    return value.to_dict() if hasattr(value, 'to_dict') else dict(value)
+
+
+def _semantic_steps(node) -> Iterator[dict]:
+    """Every dict in the config tree whose ``type`` is the semantic-GT transform."""
+    if isinstance(node, dict):
+        if node.get('type') in SEMANTIC_TARGET_TYPES:
+            yield node
+        for value in node.values():
+            yield from _semantic_steps(value)
+    elif isinstance(node, (list, tuple)):
+        for value in node:
+            yield from _semantic_steps(value)
+
+
+def resolve_semantic_refs(cfg):
+    """Fill the unset teacher fields of ``cfg`` (an mmengine Config) in place; returns ``cfg``.
+
+    Raises:
+        KeyError: a field is unset and the top-level variable it comes from is missing (the
+            message names both).
+    """
+    teacher = cfg.get('semantic_teacher')
+    cache = cfg.get('semantic_cache')
+    model = cfg.get('model') or {}
+    head = model.get('semantic_head') if isinstance(model, dict) else None
+    if head is not None and head.get('embed_dim') is None:
+        if teacher is None or teacher.get('embed_dim') is None:
+            raise KeyError('model.semantic_head.embed_dim is not set and the config has no '
+                           'semantic_teacher.embed_dim to take it from (add a teacher config, '
+                           'e.g. configs/_base_/teachers/clip_b16.py, to _base_)')
+        head['embed_dim'] = int(teacher['embed_dim'])
+    width = head.get('embed_dim') if head is not None else None
+    for step in _semantic_steps({k: cfg[k] for k in cfg.keys()}):
+        if step.get('teacher') is None:
+            if teacher is None:
+                raise KeyError('LoadSemanticTargets.teacher is not set and the config has no '
+                               'semantic_teacher')
+            step['teacher'] = _plain(teacher)
+        if step.get('cache_root') is None:
+            if cache is None or not cache.get('root'):
+                raise KeyError('LoadSemanticTargets.cache_root is not set and the config has no '
+                               'semantic_cache.root')
+            step['cache_root'] = cache['root']
+        if step.get('embed_dim') is None:
+            step['embed_dim'] = width if width is not None else (
+                teacher.get('embed_dim') if teacher is not None else None)
+    return cfg
