@@ -89,7 +89,9 @@ def format_results(metrics: dict, title: str = '') -> str:
     """The metrics as a plain-text table (values of ``bev/*`` in %, as the paper's tables)."""
     rows = []
     for key, value in metrics.items():
-        if isinstance(value, float) and key.startswith('bev/') and key != 'bev/num_windows':
+        if key.endswith('num_windows'):
+            rows.append((key, f'{value:.0f}'))
+        elif isinstance(value, float) and key.startswith('bev/'):
             rows.append((key, f'{100.0 * value:6.2f}'))
         else:
             rows.append((key, str(value)))

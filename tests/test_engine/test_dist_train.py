@@ -1,6 +1,6 @@
 """DDP on CPU: 2 gloo processes train, and their validation equals a single-process test.
 
-``torch.distributed.run --nproc_per_node 2 tools/train.py ... --launcher pytorch`` on the
+``tools/dist_train.sh CONFIG 2`` (torch.distributed.run of this interpreter) on the
 conftest dataroot (tests/fixtures/tgrip_tiny_train.py: 2 epochs; the 2 train windows are split
 over the 2 ranks, so every iteration all-reduces gradients; the 2 val windows are split too, so
 the metric must gather the per-window sums from both ranks). Without a GPU, tools/train.py
@@ -38,8 +38,8 @@ def data_options(root):
                                                'test_dataloader')]
 
 
-def run(cmd):
-    env = dict(os.environ, OMP_NUM_THREADS='1', PYTHONPATH=REPO_ROOT)
+def run(cmd, **extra_env):
+    env = dict(os.environ, OMP_NUM_THREADS='1', PYTHONPATH=REPO_ROOT, **extra_env)
     out = subprocess.run(cmd, cwd=REPO_ROOT, capture_output=True, text=True, timeout=600,
                          env=env)
     log = out.stdout + out.stderr
@@ -57,10 +57,10 @@ def last_val_metrics(work_dir):
 
 def test_two_process_gloo_training_metric_equals_single_process(demo_dataroot, tmp_path):
     work = tmp_path / 'ddp'
-    log = run([sys.executable, '-m', 'torch.distributed.run', '--nproc_per_node', '2',
-               '--master_addr', '127.0.0.1', '--master_port', str(free_port()),
-               osp.join(REPO_ROOT, 'tools', 'train.py'), CONFIG, '--launcher', 'pytorch',
-               '--work-dir', str(work), *data_options(demo_dataroot)])
+    # the shipped launcher: tools/dist_train.sh CONFIG GPUS [train.py args]
+    log = run(['bash', osp.join(REPO_ROOT, 'tools', 'dist_train.sh'), CONFIG, '2',
+               '--work-dir', str(work), *data_options(demo_dataroot)],
+              PYTHON=sys.executable, PORT=str(free_port()))
     assert 'Distributed training: True' in log
     assert "backend='gloo'" in log  # the config the Runner printed
     ddp = last_val_metrics(str(work))
@@ -74,6 +74,18 @@ def test_two_process_gloo_training_metric_equals_single_process(demo_dataroot, t
          str(work / 'epoch_2.pth'), '--work-dir', str(single), *data_options(demo_dataroot)])
     (result, ) = [p for p in glob.glob(osp.join(single, '*', '*.json'))]
     one = json.load(open(result))
+    assert one['bev/num_windows'] == 2  # written by mmengine's logger (an int became null)
     for key in KEYS:
         assert one[key] == ddp[key], (key, one[key], ddp[key])
     assert ddp['bev/iou'] > 0  # not two empty evaluations
+
+    # tools/dist_test.sh: 2 ranks evaluate the same checkpoint, the gathered metric is the same
+    dist = tmp_path / 'dist_test'
+    run(['bash', osp.join(REPO_ROOT, 'tools', 'dist_test.sh'), CONFIG, str(work / 'epoch_2.pth'),
+         '2', '--work-dir', str(dist), *data_options(demo_dataroot)],
+        PYTHON=sys.executable, PORT=str(free_port()))
+    (result, ) = [p for p in glob.glob(osp.join(dist, '*', '*.json'))]
+    two = json.load(open(result))
+    assert two['bev/num_windows'] == 2, sorted(two)
+    for key in KEYS:
+        assert two[key] == one[key], (key, two[key], one[key])

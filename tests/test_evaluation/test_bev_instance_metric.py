@@ -250,6 +250,18 @@ def test_duplicated_sample_idx_counted_once():
     assert out['vpq'] != pytest.approx(0.8)
 
 
+def test_concatenated_val_sets_keep_windows_with_equal_indices():
+    """Two datasets concatenated: their windows share indices but not tokens; both count, and a
+    DDP repeat (same token) still counts once."""
+    gt = one_object(1)
+    a = dict(sample(gt, gt, idx=0), token='scene-a-0')
+    b = dict(sample(gt, empty(), idx=0), token='scene-b-0')
+    metric = BEVInstanceMetric()
+    metric.process(None, [a, b, dict(a)])
+    out = metric.compute_metrics(metric.results)
+    assert out['num_windows'] == 2 and out['vpq'] == pytest.approx(2 / 3)
+
+
 def test_iou_uses_segmentation_and_ignores_unlabelled_gt():
     gt = one_object(1)
     pred_seg = (gt > 0).astype(np.int64)

@@ -103,7 +103,7 @@ def test_policies(demo_dataroot, cache_root):
 
 
 def test_demo_train_pipeline_packs_targets_the_loss_understands(demo_dataroot, cache_root):
-    """configs/demo/demo_teacher.py end to end (images, BEV augmentation, packing), and the
+    """configs/demo/demo_tgrip.py end to end (images, augmentation, packing), and the
     loss contract: a prediction equal to the gathered target has zero foreground loss."""
     cfg = Config.fromfile(DEMO_TEACHER_CFG)
     cfg.semantic_cache.root = cache_root  # reaches the transform through the late binding

@@ -4,7 +4,7 @@ import os.path as osp
 
 from conftest import REPO_ROOT
 
-DEMO_TEACHER = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_teacher.py')
+DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
 
 
 def _load_tool(name):
@@ -20,7 +20,7 @@ def test_model_and_metric_sections(tmp_path, capsys):
     tool = _load_tool('benchmark')
     out = tmp_path / 'bench.json'
     # a root without infos: synthetic inputs of the config's image size
-    rows = tool.main(['--model', DEMO_TEACHER, '--metric', DEMO_TEACHER, '--repeats', '1',
+    rows = tool.main(['--model', DEMO_TGRIP, '--metric', DEMO_TGRIP, '--repeats', '1',
                       '--warmup', '0', '--windows', '2', '--threads', '1', '--json', str(out),
                       '--cfg-options', f'test_dataloader.dataset.data_root={tmp_path}/'])
     params = [r for r in rows if r['section'] == 'model' and r['mode'] == 'params'][0]
@@ -34,7 +34,7 @@ def test_model_and_metric_sections(tmp_path, capsys):
     from mmengine.config import Config
 
     from tgrip.geometry.bev_grid import bev_grid_size
-    grid = tuple(bev_grid_size(dict(Config.fromfile(DEMO_TEACHER).model.bev_grid)))
+    grid = tuple(bev_grid_size(dict(Config.fromfile(DEMO_TGRIP).model.bev_grid)))
     assert metric['grid'] == grid and metric['postprocess_ms_per_window'] > 0
     table = capsys.readouterr().out
     assert '| model |' in table and '| metric |' in table and 'ms/window' in table

@@ -14,7 +14,7 @@ from tgrip.utils import resolve_semantic_refs
 from tgrip.visualization import (EGO_SIZE, cosine_similarity_map, ego_box_pixels, pca_rgb,
                                  render_instance_future, write_gif)
 
-DEMO_TEACHER = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_teacher.py')
+DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
 
 
 def _load_tool(name):
@@ -78,7 +78,7 @@ def random_ckpt(tmp_path_factory):
 
     from tgrip.registry import MODELS
     init_default_scope('tgrip')
-    cfg = resolve_semantic_refs(Config.fromfile(DEMO_TEACHER))
+    cfg = resolve_semantic_refs(Config.fromfile(DEMO_TGRIP))
     torch.manual_seed(0)
     model = MODELS.build(cfg.model)
     path = tmp_path_factory.mktemp('vis_ckpt') / 'random.pth'
@@ -89,9 +89,12 @@ def random_ckpt(tmp_path_factory):
 def test_visualize_tool_writes_pngs_and_gif(demo_dataroot, random_ckpt, tmp_path):
     tool = _load_tool('visualize')
     out = tmp_path / 'vis'
-    written = tool.main([DEMO_TEACHER, random_ckpt, '--out-dir', str(out), '--indices', '0',
-                         '--prompts', 'car', 'truck', '--cfg-options',
-                         *demo_options(demo_dataroot)])
+    # no semantic cache: the pictures go without the teacher target, and say so
+    with pytest.warns(UserWarning, match='no teacher targets'):
+        written = tool.main([DEMO_TGRIP, random_ckpt, '--out-dir', str(out), '--indices', '0',
+                             '--prompts', 'car', 'truck', '--cfg-options',
+                             *demo_options(demo_dataroot),
+                             f'semantic_cache.root={tmp_path / "no_cache"}'])
     pngs = [p for p in written if p.endswith('.png')]
     gifs = [p for p in written if p.endswith('.gif')]
     assert len(pngs) == 1 and len(gifs) == 1
@@ -100,8 +103,8 @@ def test_visualize_tool_writes_pngs_and_gif(demo_dataroot, random_ckpt, tmp_path
     img = np.asarray(Image.open(pngs[0]).convert('RGB'))
     # cameras (2 rows), GT | prediction, PCA | 2 similarity maps (H x W cells x 3 px each)
     from tgrip.geometry.bev_grid import bev_grid_size
-    h, w = bev_grid_size(dict(Config.fromfile(DEMO_TEACHER).model.bev_grid))
-    assert img.shape[1] >= 3 * 3 * w and img.shape[0] > 2 * 3 * h
+    h, w = bev_grid_size(dict(Config.fromfile(DEMO_TGRIP).model.bev_grid))
+    assert img.shape[1] == 3 * 3 * w + 2 * 4 and img.shape[0] > 2 * 3 * h
 
 
 def _panel_titles(vis, semantic, target):
@@ -157,10 +160,12 @@ def test_target_panel_shares_the_pca_basis():
 def test_show_dir_writes_pictures(demo_dataroot, random_ckpt, tmp_path):
     tool = _load_tool('test')
     work = tmp_path / 'work'
-    tool.main([DEMO_TEACHER, random_ckpt, '--work-dir', str(work), '--show-dir', 'pics',
-               '--cfg-options', *demo_options(demo_dataroot), 'test_dataloader.dataset.indices=1',
-               'default_hooks.visualization.semantic=True',
-               'default_hooks.visualization.prompts=[truck]'])
+    with pytest.warns(UserWarning, match='no teacher targets'):
+        tool.main([DEMO_TGRIP, random_ckpt, '--work-dir', str(work), '--show-dir', 'pics',
+                   '--cfg-options', *demo_options(demo_dataroot),
+                   'test_dataloader.dataset.indices=1', 'default_hooks.visualization.semantic=True',
+                   'default_hooks.visualization.prompts=[truck]',
+                   f'semantic_cache.root={tmp_path / "no_cache"}'])
     pngs = glob.glob(str(work / '*' / 'pics' / '*.png'))
     gifs = glob.glob(str(work / '*' / 'pics' / '*.gif'))
     assert len(pngs) == 1 and len(gifs) == 1, (pngs, gifs)

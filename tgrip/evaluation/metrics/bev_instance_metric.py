@@ -6,8 +6,9 @@ TP / FP / FN (and the VPQ IoU sum) are summed over every evaluated frame of ever
 the ratio is taken once at the end (not a mean of per-frame or per-window scores).
 
 ``process`` reduces each window to a few per-frame integers (CPU numpy, tagged with the window's
-``sample_idx``); ``compute_metrics`` de-duplicates by ``sample_idx`` (DDP samplers pad the last
-round with repeated windows) and adds them up.
+key: its present sample ``token``, else ``sample_idx``); ``compute_metrics`` counts each key once
+(DDP samplers pad the last round with repeated windows) and adds them up. The token, not the
+index, is the key so that a concatenation of val sets (indices restart at 0) loses nothing.
 """
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -132,18 +133,20 @@ class BEVInstanceMetric(BaseMetric):
             vpq = vpq_window_stats(pred_ins[idx], gt_ins.to(device)[idx], self.iou_threshold)
             if self._sample_protocol is None:
                 self._sample_protocol = dict(_field(sample, 'postprocess') or {})
-            sample_idx = _field(sample, 'sample_idx')
+            token, sample_idx = _field(sample, 'token'), _field(sample, 'sample_idx')
+            key = str(token) if token is not None else (
+                None if sample_idx is None else int(sample_idx))
             self.results.append(dict(
-                sample_idx=None if sample_idx is None else int(sample_idx),
+                key=key,
                 seg_tp=seg['tp'], seg_fp=seg['fp'], seg_fn=seg['fn'],
                 tp=vpq['tp'], fp=vpq['fp'], fn=vpq['fn'], iou_sum=vpq['iou_sum']))
 
     def compute_metrics(self, results: List[dict]) -> Dict[str, float]:
-        """Pool the per-window sums (each ``sample_idx`` once) and form the ratios."""
+        """Pool the per-window sums (each window key once) and form the ratios."""
         seen = set()
         unique = []
         for r in results:
-            key = r.get('sample_idx')
+            key = r.get('key')
             if key is not None:
                 if key in seen:
                     continue  # DDP padding duplicate
@@ -166,7 +169,8 @@ class BEVInstanceMetric(BaseMetric):
         for k, name in enumerate(names):
             metrics[f'iou_{name}'] = pooled_iou(sums['seg_tp'][k], sums['seg_fp'][k],
                                                 sums['seg_fn'][k])
-        metrics['num_windows'] = len(unique)
+        # a float: mmengine's logger writes numpy ints (its scalar buffers) as null in the JSON
+        metrics['num_windows'] = float(len(unique))
         protocol = dict((self.dataset_meta or {}).get('protocol') or {})
         protocol.update(self._sample_protocol or {})
         protocol.update(self.protocol)
