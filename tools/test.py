@@ -56,7 +56,7 @@ def build_cfg(args) -> Config:
     cfg.load_from = args.checkpoint
     if args.show_dir:
         vis_hook = cfg.get('default_hooks', {}).get('visualization', None)
-        if vis_hook is None:
+        if not vis_hook:  # absent, or switched off with None
             raise KeyError('--show-dir needs `default_hooks.visualization` in the config')
         vis_hook['draw'] = True
         vis_hook['test_out_dir'] = args.show_dir

@@ -223,3 +223,11 @@ def test_pictures_of_a_trained_stage2_checkpoint(demo_dataroot, tmp_path_factory
     for mine, hook in zip(pngs, shown):
         assert osp.basename(mine).split('_', 1)[1] == osp.basename(hook).split('_', 1)[1]
         assert np.array_equal(np.asarray(Image.open(mine)), np.asarray(Image.open(hook)))
+
+
+def test_show_dir_without_a_visualization_hook_is_a_clear_error(random_ckpt):
+    tool = _load_tool('test')
+    args = tool.parse_args([DEMO_TGRIP, random_ckpt, '--show-dir', 'pics', '--cfg-options',
+                            'default_hooks.visualization=None'])
+    with pytest.raises(KeyError, match='default_hooks.visualization'):
+        tool.build_cfg(args)
