@@ -1,4 +1,4 @@
-"""Training-loop extensions (hooks, loops, optimizer helpers).
+"""Training-loop extensions (hooks, loops, optimizer helpers, DataLoader worker seeding).
 
 Importing this package also imports ``mmengine.optim`` and ``mmengine.hooks``: they register
 torch's optimizers / schedulers and mmengine's hooks into the root registries, so names such as
@@ -9,5 +9,7 @@ import mmengine.hooks  # noqa: F401
 import mmengine.optim  # noqa: F401
 
 from .hooks import BEVVisualizationHook, RandomStateHook, StageCheckpointHook
+from .worker_seeding import seed_worker_from_torch
 
-__all__ = ['RandomStateHook', 'StageCheckpointHook', 'BEVVisualizationHook']
+__all__ = ['RandomStateHook', 'StageCheckpointHook', 'BEVVisualizationHook',
+           'seed_worker_from_torch']

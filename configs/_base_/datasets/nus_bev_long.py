@@ -26,10 +26,13 @@ test_pipeline = [
     dict(type='PackBEVInputs'),
 ]
 
+# Workers restart every epoch and seed numpy / random from torch's per-epoch worker seed, so
+# augmentation differs per epoch and --resume replays it exactly (tgrip/engine/worker_seeding.py).
 train_dataloader = dict(
     batch_size=2,
     num_workers=2,
-    persistent_workers=True,
+    persistent_workers=False,
+    worker_init_fn=dict(type='tgrip.seed_worker_from_torch'),
     sampler=dict(type='DefaultSampler', shuffle=True),
     dataset=dict(type=dataset_type, data_root=data_root, ann_file='tgrip_infos_train.pkl',
                  bev_grid=bev_grid, input_frames=input_frames, output_frames=output_frames,
