@@ -17,7 +17,8 @@ from mmengine.registry import RUNNERS  # noqa: E402
 from mmengine.runner import Runner  # noqa: E402
 
 from tgrip.utils import (patch_checkpoint_loading, register_all_modules,  # noqa: E402
-                         resolve_semantic_refs, setup_cpu_distributed)
+                         resolve_semantic_refs, setup_cpu_distributed,
+                         teardown_distributed)
 
 
 def parse_args(argv=None):
@@ -72,8 +73,12 @@ def main(argv=None):
     patch_checkpoint_loading()
     cfg = build_cfg(args)
     setup_cpu_distributed(cfg, args.launcher)  # gloo when there is no GPU
-    runner = Runner.from_cfg(cfg) if 'runner_type' not in cfg else RUNNERS.build(cfg)
-    metrics = runner.test()
+    try:
+        runner = Runner.from_cfg(cfg) if 'runner_type' not in cfg else RUNNERS.build(cfg)
+        metrics = runner.test()
+    except BaseException:
+        teardown_distributed(wait=False)
+        raise
     from mmengine.dist import is_main_process
     if is_main_process():
         table = format_results(metrics, f'{osp.basename(args.config)} @ {args.checkpoint}')
@@ -82,6 +87,7 @@ def main(argv=None):
             os.makedirs(osp.dirname(osp.abspath(args.table_out)), exist_ok=True)
             with open(args.table_out, 'w') as f:
                 f.write(table + '\n')
+    teardown_distributed()  # every rank done before any exits (no-op without a group)
     return metrics
 
 

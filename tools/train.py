@@ -17,7 +17,8 @@ from mmengine.registry import RUNNERS  # noqa: E402
 from mmengine.runner import Runner, find_latest_checkpoint  # noqa: E402
 
 from tgrip.utils import (patch_checkpoint_loading, register_all_modules,  # noqa: E402
-                         resolve_semantic_refs, setup_cpu_distributed)
+                         resolve_semantic_refs, setup_cpu_distributed,
+                         teardown_distributed)
 
 
 def parse_args(argv=None):
@@ -110,8 +111,13 @@ def main(argv=None):
     patch_checkpoint_loading()
     cfg = build_cfg(args)
     setup_cpu_distributed(cfg, args.launcher)  # gloo when there is no GPU
-    runner = Runner.from_cfg(cfg) if 'runner_type' not in cfg else RUNNERS.build(cfg)
-    runner.train()
+    try:
+        runner = Runner.from_cfg(cfg) if 'runner_type' not in cfg else RUNNERS.build(cfg)
+        runner.train()
+    except BaseException:
+        teardown_distributed(wait=False)
+        raise
+    teardown_distributed()  # every rank done before any exits (no-op without a group)
     return runner
 
 

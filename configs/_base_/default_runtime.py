@@ -3,7 +3,9 @@ default_scope = 'tgrip'
 
 default_hooks = dict(
     timer=dict(type='IterTimerHook'),
-    logger=dict(type='LoggerHook', interval=50),
+    # mmengine's LoggerHook; the test-results JSON from rank 0 only (mmengine writes it from
+    # every rank into one file, which races under tools/dist_test.sh)
+    logger=dict(type='RankZeroLoggerHook', interval=50),
     param_scheduler=dict(type='ParamSchedulerHook'),
     # Keep the latest checkpoints for --resume and the best one by the VPQ of the metric.
     checkpoint=dict(type='CheckpointHook', interval=1, max_keep_ckpts=3, save_last=True,

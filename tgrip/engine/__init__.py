@@ -8,8 +8,9 @@ Runner has been built yet (the tgrip registries list this package in their ``loc
 import mmengine.hooks  # noqa: F401
 import mmengine.optim  # noqa: F401
 
-from .hooks import BEVVisualizationHook, RandomStateHook, StageCheckpointHook
+from .hooks import (BEVVisualizationHook, RandomStateHook, RankZeroLoggerHook,
+                    StageCheckpointHook)
 from .worker_seeding import seed_worker_from_torch
 
 __all__ = ['RandomStateHook', 'StageCheckpointHook', 'BEVVisualizationHook',
-           'seed_worker_from_torch']
+           'RankZeroLoggerHook', 'seed_worker_from_torch']

@@ -13,7 +13,7 @@ import os
 import torch
 import torch.distributed as dist
 
-__all__ = ['setup_cpu_distributed']
+__all__ = ['setup_cpu_distributed', 'teardown_distributed']
 
 
 def setup_cpu_distributed(cfg, launcher: str) -> bool:
@@ -47,3 +47,20 @@ def setup_cpu_distributed(cfg, launcher: str) -> bool:
         hooks.append(dict(type='SyncBuffersHook'))
     cfg.custom_hooks = hooks
     return True
+
+
+def teardown_distributed(wait: bool = True) -> None:
+    """End a distributed run cleanly: wait for every rank (``wait``), then destroy the group.
+
+    Without it a rank that finishes first (rank 0 still writes its last checkpoint) can exit
+    with gloo's threads alive and abort ("terminate called without an active exception",
+    SIGABRT), which torchrun reports as a failed run. After an error pass ``wait=False``: the
+    other ranks may be inside another collective, and torchrun stops them anyway. No-op when no
+    group exists.
+    """
+    if dist.is_available() and dist.is_initialized():
+        try:
+            if wait:
+                dist.barrier()
+        finally:
+            dist.destroy_process_group()

@@ -1,5 +1,6 @@
 from .bev_visualization_hook import BEVVisualizationHook
 from .random_state_hook import RandomStateHook
+from .rank_zero_logger_hook import RankZeroLoggerHook
 from .stage_checkpoint_hook import StageCheckpointHook
 
-__all__ = ['StageCheckpointHook', 'RandomStateHook', 'BEVVisualizationHook']
+__all__ = ['StageCheckpointHook', 'RandomStateHook', 'BEVVisualizationHook', 'RankZeroLoggerHook']
