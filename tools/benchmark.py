@@ -41,7 +41,7 @@ REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:
     sys.path.insert(0, REPO_ROOT)
 
-from tgrip.utils.semantic_refs import resolve_semantic_refs  # noqa: E402
+from tgrip.utils.config_loading import load_config  # noqa: E402
 
 
 def machine() -> dict:
@@ -61,17 +61,13 @@ def machine() -> dict:
 
 def bench_data(config: str, workers, windows: int, repeats: int, cfg_options=None) -> list:
     """windows/s of the train pipeline; median over ``repeats`` passes of ``windows`` items."""
-    from mmengine.config import Config
     from mmengine.dataset import pseudo_collate
     from mmengine.registry import init_default_scope
     from torch.utils.data import DataLoader
 
     from tgrip.registry import DATASETS
 
-    cfg = Config.fromfile(config)
-    if cfg_options:
-        cfg.merge_from_dict(cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
+    cfg = load_config(config, cfg_options)  # + --cfg-options, teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     dataset = DATASETS.build(cfg.train_dataloader.dataset)
     n = min(windows, len(dataset))
@@ -123,17 +119,13 @@ def bench_teacher(config: str, workers, crops: int, batch_size: int, repeats: in
 
     import numpy as np
     import torch
-    from mmengine.config import Config
 
     from tgrip.registry import TEACHERS
     from tgrip.teachers import SemanticCache, SemanticCacheWriter, describe_teacher
     from tgrip.teachers.image_crops import encode_shards, plan_shard
 
     tool = _load_tool('create_semantic_gt')
-    cfg = Config.fromfile(config)
-    if cfg_options:
-        cfg.merge_from_dict(cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
+    cfg = load_config(config, cfg_options)  # + --cfg-options, teacher fields
     teacher_cfg = cfg.semantic_teacher.to_dict()
     if device:
         teacher_cfg['device'] = device
@@ -288,15 +280,11 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                 cfg_options=None, device=None) -> list:
     """Parameters, latency and peak memory of the config's model."""
     import torch
-    from mmengine.config import Config
     from mmengine.registry import init_default_scope
 
     from tgrip.utils import register_all_modules
     register_all_modules(init_default_scope=False)
-    cfg = Config.fromfile(config)
-    if cfg_options:
-        cfg.merge_from_dict(cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
+    cfg = load_config(config, cfg_options)  # + --cfg-options, teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     dev = torch.device(device or ('cuda' if torch.cuda.is_available() else 'cpu'))
     name = osp.basename(config)
@@ -380,17 +368,13 @@ def _random_window(gen, t_out, h, w, num_boxes=8):
 def bench_metric(config: str, windows: int, repeats: int, cfg_options=None) -> list:
     """ms per window of post-processing and of the metric on random outputs."""
     import torch
-    from mmengine.config import Config
 
     from tgrip.evaluation.metrics import BEVInstanceMetric
     from tgrip.evaluation.postprocess import predict_instances
     from tgrip.geometry.bev_grid import bev_grid_size
     from tgrip.structures import BEVDataSample
 
-    cfg = Config.fromfile(config)
-    if cfg_options:
-        cfg.merge_from_dict(cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
+    cfg = load_config(config, cfg_options)  # + --cfg-options, teacher fields
     grid = cfg.model.get('bev_grid') or cfg.get('bev_grid')
     h, w = bev_grid_size(dict(grid))
     t_out = len(cfg.get('output_frames', (-1, 0, 1, 2, 3, 4)))

@@ -16,10 +16,10 @@ if REPO_ROOT not in sys.path:
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
-from mmengine.config import Config, DictAction  # noqa: E402
+from mmengine.config import DictAction  # noqa: E402
 from mmengine.registry import init_default_scope  # noqa: E402
 
-from tgrip.utils.semantic_refs import resolve_semantic_refs  # noqa: E402
+from tgrip.utils.config_loading import load_config  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -99,10 +99,7 @@ def stack(top, bottom):
 def main(argv=None):
     args = parse_args(argv)
     from tgrip.registry import DATASETS
-    cfg = Config.fromfile(args.config)
-    if args.cfg_options:
-        cfg.merge_from_dict(args.cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
+    cfg = load_config(args.config, args.cfg_options)  # + --cfg-options, teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     loader = cfg.train_dataloader if args.split == 'train' else cfg.val_dataloader
     dataset = DATASETS.build(loader.dataset)

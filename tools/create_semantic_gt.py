@@ -35,7 +35,7 @@ if REPO_ROOT not in sys.path:
 
 import torch  # noqa: E402
 
-from tgrip.utils.semantic_refs import resolve_semantic_refs  # noqa: E402
+from tgrip.utils.config_loading import load_config  # noqa: E402
 
 SPLIT_LOADERS = {'train': 'train_dataloader', 'val': 'val_dataloader',
                  'test': 'test_dataloader'}
@@ -195,17 +195,13 @@ def make_shards(samples: Dict[str, tuple], shard_size: int) -> List[dict]:
 # ----------------------------------------------------------------------------- main
 def build_cache(args) -> dict:
     """The tool's work; returns the summary (rank 0) or {} (other ranks)."""
-    from mmengine.config import Config
 
     from tgrip.registry import TEACHERS
     from tgrip.teachers import SemanticCacheWriter, describe_teacher
     from tgrip.teachers.image_crops import encode_shards, plan_shard, text_table
 
     t0 = time.time()
-    cfg = Config.fromfile(args.config)
-    if args.cfg_options:
-        cfg.merge_from_dict(args.cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
+    cfg = load_config(args.config, args.cfg_options)  # + --cfg-options, teacher fields
     for key in ('semantic_teacher', 'semantic_cache'):
         if key not in cfg:
             raise KeyError(f'the config {args.config} has no `{key}`; inherit a teacher config, '

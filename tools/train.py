@@ -16,9 +16,8 @@ from mmengine.config import Config, DictAction  # noqa: E402
 from mmengine.registry import RUNNERS  # noqa: E402
 from mmengine.runner import Runner, find_latest_checkpoint  # noqa: E402
 
-from tgrip.utils import (patch_checkpoint_loading, register_all_modules,  # noqa: E402
-                         resolve_semantic_refs, setup_cpu_distributed,
-                         teardown_distributed)
+from tgrip.utils import (load_config, patch_checkpoint_loading,  # noqa: E402
+                         register_all_modules, setup_cpu_distributed, teardown_distributed)
 
 
 def parse_args(argv=None):
@@ -50,11 +49,8 @@ def build_cfg(args) -> Config:
     """Config from the command line, with work_dir, amp and resume settled."""
     if not osp.isfile(args.config):
         raise FileNotFoundError(f'config file "{args.config}" does not exist')
-    cfg = Config.fromfile(args.config)
+    cfg = load_config(args.config, args.cfg_options)  # + --cfg-options, teacher fields
     cfg.launcher = args.launcher
-    if args.cfg_options is not None:
-        cfg.merge_from_dict(args.cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
 
     if args.work_dir is not None:
         cfg.work_dir = args.work_dir

@@ -20,9 +20,9 @@ REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if REPO_ROOT not in sys.path:
     sys.path.insert(0, REPO_ROOT)
 
-from mmengine.config import Config, DictAction  # noqa: E402
+from mmengine.config import DictAction  # noqa: E402
 
-from tgrip.utils.semantic_refs import resolve_semantic_refs  # noqa: E402
+from tgrip.utils.config_loading import load_config  # noqa: E402
 
 
 def parse_args(argv=None):
@@ -76,10 +76,7 @@ def main(argv=None):
                                                     prompt_embeddings, semantic_features)
 
     register_all_modules(init_default_scope=False)
-    cfg = Config.fromfile(args.config)
-    if args.cfg_options:
-        cfg.merge_from_dict(args.cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
+    cfg = load_config(args.config, args.cfg_options)  # + --cfg-options, teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     model = load_model(cfg, args.checkpoint, args.device)
     has_head = getattr(model, 'semantic_head', None) is not None

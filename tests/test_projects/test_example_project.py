@@ -2,24 +2,15 @@
 without touching tgrip/; its config builds and the teacher pass writes a cache of its width."""
 import os.path as osp
 
-import numpy as np
 import torch
 from mmengine.config import Config
 
 from conftest import REPO_ROOT
+from tests.fixtures.tools import load_tool
 from tgrip.utils import resolve_semantic_refs
 
 PLUGIN_CFG = osp.join(REPO_ROOT, 'projects', 'example_project', 'configs',
                       'tgrip_timm_teacher_long.py')
-
-
-def _load_tool(name):
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(f'_proj_tool_{name}',
-                                                  osp.join(REPO_ROOT, 'tools', f'{name}.py'))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_plugin_config_builds_and_registers_the_teacher():
@@ -50,7 +41,7 @@ def test_plugin_config_builds_and_registers_the_teacher():
 
 
 def test_plugin_teacher_pass_on_demo_data(demo_dataroot, tmp_path):
-    tool = _load_tool('create_semantic_gt')
+    tool = load_tool('create_semantic_gt')
     cache_root = tmp_path / 'cache'
     opts = [f'semantic_cache.root={cache_root}', 'semantic_teacher.input_size=32']
     for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):

@@ -3,21 +3,13 @@ import json
 import os.path as osp
 
 from conftest import REPO_ROOT
+from tests.fixtures.tools import load_tool
 
 DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
 
 
-def _load_tool(name):
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(f'_bench_tool_{name}',
-                                                  osp.join(REPO_ROOT, 'tools', f'{name}.py'))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_model_and_metric_sections(tmp_path, capsys):
-    tool = _load_tool('benchmark')
+    tool = load_tool('benchmark')
     out = tmp_path / 'bench.json'
     # a root without infos: synthetic inputs of the config's image size
     rows = tool.main(['--model', DEMO_TGRIP, '--metric', DEMO_TGRIP, '--repeats', '1',

@@ -10,20 +10,12 @@ from mmengine.config import Config
 from PIL import Image
 
 from conftest import REPO_ROOT
+from tests.fixtures.tools import load_tool
 from tgrip.utils import resolve_semantic_refs
 from tgrip.visualization import (EGO_SIZE, cosine_similarity_map, ego_box_pixels, pca_rgb,
                                  render_instance_future, write_gif)
 
 DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
-
-
-def _load_tool(name):
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(f'_vis_tool_{name}',
-                                                  osp.join(REPO_ROOT, 'tools', f'{name}.py'))
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def _colours(path):
@@ -87,7 +79,7 @@ def random_ckpt(tmp_path_factory):
 
 
 def test_visualize_tool_writes_pngs_and_gif(demo_dataroot, random_ckpt, tmp_path):
-    tool = _load_tool('visualize')
+    tool = load_tool('visualize')
     out = tmp_path / 'vis'
     # no semantic cache: the pictures go without the teacher target, and say so
     with pytest.warns(UserWarning, match='no teacher targets'):
@@ -158,7 +150,7 @@ def test_target_panel_shares_the_pca_basis():
 
 
 def test_show_dir_writes_pictures(demo_dataroot, random_ckpt, tmp_path):
-    tool = _load_tool('test')
+    tool = load_tool('test')
     work = tmp_path / 'work'
     with pytest.warns(UserWarning, match='no teacher targets'):
         tool.main([DEMO_TGRIP, random_ckpt, '--work-dir', str(work), '--show-dir', 'pics',
@@ -192,7 +184,7 @@ def test_pictures_of_a_trained_stage2_checkpoint(demo_dataroot, tmp_path_factory
     ckpt = work / 'epoch_1.pth'
     assert ckpt.is_file()
 
-    tool = _load_tool('visualize')
+    tool = load_tool('visualize')
     pics = tmp_path / 'pics'
     written = tool.main([cfg, str(ckpt), '--out-dir', str(pics), '--indices', '0', '1',
                          '--prompts', 'car', 'truck', '--cfg-options', *opts])
@@ -214,7 +206,7 @@ def test_pictures_of_a_trained_stage2_checkpoint(demo_dataroot, tmp_path_factory
         assert _colours(path) > 50
 
     # tools/test.py --show-dir draws the same pictures through the hook (teacher targets too)
-    _load_tool('test').main([cfg, str(ckpt), '--work-dir', str(tmp_path / 'test'), '--show-dir',
+    load_tool('test').main([cfg, str(ckpt), '--work-dir', str(tmp_path / 'test'), '--show-dir',
                              'pics', '--cfg-options', *opts, 'test_dataloader.dataset.indices=2',
                              'default_hooks.visualization.semantic=True',
                              'default_hooks.visualization.prompts=[car,truck]'])
@@ -226,7 +218,7 @@ def test_pictures_of_a_trained_stage2_checkpoint(demo_dataroot, tmp_path_factory
 
 
 def test_show_dir_without_a_visualization_hook_is_a_clear_error(random_ckpt):
-    tool = _load_tool('test')
+    tool = load_tool('test')
     args = tool.parse_args([DEMO_TGRIP, random_ckpt, '--show-dir', 'pics', '--cfg-options',
                             'default_hooks.visualization=None'])
     with pytest.raises(KeyError, match='default_hooks.visualization'):
