@@ -51,7 +51,7 @@ CUES = {'text': 'OpenCLIPTextTeacher', 'visual-class': 'FusedTeacher'}
 
 def expected_teacher(path):
     """(type, model_name, embed_dim) a paper config's name promises."""
-    stem = osp.splitext(osp.basename(path))[0]
+    stem = osp.splitext(osp.basename(path))[0].replace('tgrip_official_', 'tgrip_')
     prefix, _, cue = stem.replace('_long', '|').replace('_short', '|').partition('|')
     kind, name, dim = TEACHERS[prefix]
     if cue:
@@ -70,6 +70,10 @@ def pipeline_types(pipeline):
 def load(path):
     """The config as every tool sees it: read, then the late-bound teacher fields filled."""
     return resolve_semantic_refs(Config.fromfile(path))
+
+
+def is_official(path):
+    return f'{osp.sep}official{osp.sep}' in path
 
 
 def is_stage2(cfg):
@@ -148,6 +152,12 @@ def test_config_is_consistent_and_builds(path):
         assert describe_teacher(teacher)['embed_dim'] == dim
         if f'{osp.sep}demo{osp.sep}' not in path:
             assert (teacher['type'], teacher['model_name'], dim) == expected_teacher(path)
+        if is_official(path):
+            # the authors' weights come from the converter (the user's file), no stage 1
+            assert cfg.stage1_config is None and cfg.load_from is None
+            assert cfg.model.bev_neck.type == 'BEVResUNet'
+            assert cfg.model.bev_encoder.projection == 'official'
+            return  # the tiny swap below would drop what makes these configs official
         # stage 2 initialises from the stage-1 config's published checkpoint, same grid
         stage1 = cfg.stage1_config
         stage1_path = osp.join(REPO_ROOT, stage1)
@@ -199,7 +209,8 @@ def test_paper_recipe(path):
     assert cfg.sync_bn == 'torch' and cfg.default_hooks.rng_state.type == 'RandomStateHook'
     # the paper-size network
     assert cfg.model.backbone.model_name == 'efficientvit_l2'
-    assert cfg.model.bev_encoder.num_layers == 6
+    # (the authors' 6 declared layers collapse to their one effective layer: configs/official/)
+    assert cfg.model.bev_encoder.num_layers == (1 if is_official(path) else 6)
 
 
 def test_paper_model_builds_with_the_teachers_width():

@@ -65,6 +65,9 @@ class TGRIP(BaseModel):
             ``bev_size`` is derived from ``bev_grid``; it receives (B, T_in, E) ego-motion vectors
             when its ``ego_channels`` > 0.
         head (dict): F_BEV -> dict of task outputs (``MultiTaskPyramidHead``).
+        bev_neck (dict, optional): per-frame BEV refinement (B, T_in, C, H, W) -> same shape
+            between the encoder and the temporal module (``BEVResUNet``, the authors' SparseUNet
+            stage; ``configs/official/``). None = none (the default model).
         bev_grid (dict): ``dict(xbound=..., ybound=..., zbound=...)``, the dataset's grid (a
             top-level config sets ``model = dict(bev_grid=_base_.bev_grid)``).
         semantic_head (dict, optional): auxiliary head F_BEV -> (B, D, H, W). Its ``embed_dim``
@@ -90,6 +93,7 @@ class TGRIP(BaseModel):
                  bev_encoder: dict,
                  temporal: dict,
                  head: dict,
+                 bev_neck: Optional[dict] = None,
                  bev_grid: Optional[dict] = None,
                  semantic_head: Optional[dict] = None,
                  losses: Optional[Dict[str, dict]] = None,
@@ -129,6 +133,7 @@ class TGRIP(BaseModel):
         self.backbone = MODELS.build(_cfg(backbone))
         self.neck = MODELS.build(_cfg(neck))
         self.bev_encoder = MODELS.build(bev_encoder)
+        self.bev_neck = None if bev_neck is None else MODELS.build(_cfg(bev_neck))
         self.temporal = MODELS.build(temporal)
         self.head = MODELS.build(_cfg(head))
         self.semantic_head = None
@@ -224,6 +229,8 @@ class TGRIP(BaseModel):
             them, and ``semantic`` (B, D, H, W) (present frame) when the semantic head runs.
         """
         bev = self.extract_bev(inputs)
+        if self.bev_neck is not None:
+            bev = self.bev_neck(bev)
         ego = None
         if getattr(self.temporal, 'ego_channels', 0):
             ego = ego_motion_vectors(inputs['ego_prev2cur']).to(bev.dtype)

@@ -45,6 +45,25 @@ Queries and positional embedding
 
 Layers chain (each layer's output is the next layer's query; the authors' bug C is not
 reproduced): TSA -> LayerNorm -> SCA -> LayerNorm -> FFN -> LayerNorm (post-norm).
+
+Compatibility options (``configs/official/``: the authors' released checkpoints; each reproduces
+one behaviour of their forward that the defaults deliberately change; see docs/official_model.md)
+    ``query_as_pos=True``: no separate positional embedding; the learned query itself is added as
+        the positional embedding (their queries steer sampling with ``2 * query``).
+    ``pillar_xy='cell_centre'``: pillars at the cell centres x = x_max - res (r + 0.5) (their
+        query positions, half a cell off the GT sample points).
+    ``projection='official'``: their camera projection: the intrinsics are rescaled to the
+        feature map by scaling fx, cx, fy, cy only (the skew / rotation terms K[0, 1], K[1, 0] stay
+        in input pixels: their bug A, active only under rotation augmentation), a pixel u of the
+        stride-s map is normalised as u / W_f (no half-pixel shift), and a point is valid if
+        z_cam > 0 and 0 <= u < W_f, 0 <= v < H_f.
+    ``aug_order='after_ego'``: the BEV augmentation A is applied after moving to ego(t),
+        p = A inv(E_t) v (their bug B; identical at validation, where A = I).
+    With ``num_layers=1`` (their 6 declared layers collapse to the last one: every layer read the
+    learned query, so only layer 6 reached the output, bug C), the self-attention of
+    :class:`BEVDeformableSelfAttention` (no previous frame: frames are encoded independently) and
+    the spatial cross-attention with ``mask_invalid_points=False``, the encoder is their view
+    transform.
 """
 from contextlib import nullcontext
 from typing import List, Optional, Sequence, Tuple, Union
@@ -59,6 +78,10 @@ from tgrip.registry import MODELS
 from .bevformer_layer import BEVFormerLayer  # noqa: F401 (registers it)
 from .spatial_cross_attention import SpatialCrossAttention
 from .temporal_self_attention import bev_reference_points
+
+PILLAR_XY = ('gt_sample', 'cell_centre')
+PROJECTIONS = ('default', 'official')
+AUG_ORDERS = ('present_first', 'after_ego')
 
 __all__ = ['BEVFormerEncoder']
 
@@ -88,6 +111,11 @@ class BEVFormerEncoder(nn.Module):
         eps (float): minimum projective depth w for a point to count as in front of a camera.
         layer_cfg (dict, optional): extra keyword arguments for every :class:`BEVFormerLayer`
             (e.g. ``self_attn_cfg`` / ``cross_attn_cfg``).
+        query_as_pos (bool): use the learned query as its own positional embedding (no
+            ``row_embed`` / ``col_embed``); compatibility option, see the module docstring.
+        pillar_xy (str): ``'gt_sample'`` (default) or ``'cell_centre'``.
+        projection (str): ``'default'`` or ``'official'``.
+        aug_order (str): ``'present_first'`` (default) or ``'after_ego'``.
     """
 
     def __init__(self, bev_grid: dict, embed_dims: int = 128, num_layers: int = 6,
@@ -95,8 +123,20 @@ class BEVFormerEncoder(nn.Module):
                  pillar_heights: Sequence[float] = DEFAULT_PILLAR_HEIGHTS, ffn_dims: int = 1024,
                  dropout: float = 0.1, num_feature_levels: int = 1,
                  history_no_grad: bool = False, eps: float = 1e-5,
-                 layer_cfg: Optional[dict] = None):
+                 layer_cfg: Optional[dict] = None, query_as_pos: bool = False,
+                 pillar_xy: str = 'gt_sample', projection: str = 'default',
+                 aug_order: str = 'present_first'):
         super().__init__()
+        for name, value, allowed in (('pillar_xy', pillar_xy, PILLAR_XY),
+                                     ('projection', projection, PROJECTIONS),
+                                     ('aug_order', aug_order, AUG_ORDERS)):
+            if value not in allowed:
+                raise ValueError(f'BEVFormerEncoder: {name} must be one of {allowed}, got '
+                                 f'{value!r}')
+        self.query_as_pos = bool(query_as_pos)
+        self.pillar_xy = pillar_xy
+        self.projection = projection
+        self.aug_order = aug_order
         self.bev_grid = dict(bev_grid)
         self.bev_h, self.bev_w = bev_grid_size(bev_grid)
         self.embed_dims = embed_dims
@@ -111,10 +151,18 @@ class BEVFormerEncoder(nn.Module):
 
         num_cells = self.bev_h * self.bev_w
         self.bev_queries = nn.Parameter(torch.empty(num_cells, embed_dims))
-        self.row_embed = nn.Parameter(torch.empty(self.bev_h, embed_dims // 2))
-        self.col_embed = nn.Parameter(torch.empty(self.bev_w, embed_dims - embed_dims // 2))
+        if self.query_as_pos:
+            self.row_embed = self.col_embed = None
+        else:
+            self.row_embed = nn.Parameter(torch.empty(self.bev_h, embed_dims // 2))
+            self.col_embed = nn.Parameter(torch.empty(self.bev_w, embed_dims - embed_dims // 2))
 
-        xy = torch.from_numpy(bev_sample_points(bev_grid).reshape(num_cells, 1, 2))
+        xy = bev_sample_points(bev_grid)
+        if pillar_xy == 'cell_centre':
+            # sample points are the cells' (+x, +y) far corners; centres are half a cell nearer
+            res = np.array([float(bev_grid['xbound'][2]), float(bev_grid['ybound'][2])])
+            xy = xy + 0.5 * res
+        xy = torch.from_numpy(np.ascontiguousarray(xy).reshape(num_cells, 1, 2))
         z = torch.tensor(heights, dtype=torch.float64).view(1, -1, 1)
         pillars = torch.cat([xy.expand(-1, len(heights), -1), z.expand(num_cells, -1, -1),
                              torch.ones(num_cells, len(heights), 1, dtype=torch.float64)], -1)
@@ -134,7 +182,8 @@ class BEVFormerEncoder(nn.Module):
     def init_weights(self):
         """Queries and positional embedding 0.1·N(0, 1); layers their own init."""
         for p in (self.bev_queries, self.row_embed, self.col_embed):
-            nn.init.normal_(p, std=0.1)
+            if p is not None:
+                nn.init.normal_(p, std=0.1)
         for layer in self.layers:
             if hasattr(layer, 'init_weights'):
                 layer.init_weights()
@@ -152,14 +201,18 @@ class BEVFormerEncoder(nn.Module):
         return self.bev_h, self.bev_w
 
     def positional_embedding(self) -> torch.Tensor:
-        """(H*W, C) learned positional embedding, row-major."""
+        """(H*W, C) learned positional embedding, row-major (the queries if ``query_as_pos``)."""
+        if self.query_as_pos:
+            return self.bev_queries
         h, w = self.bev_shape
         return torch.cat([self.row_embed[:, None].expand(h, w, -1),
                           self.col_embed[None].expand(h, w, -1)], -1).reshape(h * w, -1)
 
     def project_pillars(self, cam2img: torch.Tensor, cam2ego: torch.Tensor,
                         ego2present: torch.Tensor, bev_aug: Optional[torch.Tensor],
-                        img_shape: Sequence[int]) -> Tuple[torch.Tensor, torch.Tensor]:
+                        img_shape: Sequence[int],
+                        feat_shape: Optional[Sequence[int]] = None
+                        ) -> Tuple[torch.Tensor, torch.Tensor]:
         """Project every pillar anchor into every camera of every frame.
 
         Args:
@@ -168,6 +221,8 @@ class BEVFormerEncoder(nn.Module):
             ego2present (Tensor): (B, T, 4, 4) ego(t) -> ego(present).
             bev_aug (Tensor, optional): (B, 4, 4) A = aug2ego; None = identity.
             img_shape (tuple[int, int]): (H_img, W_img) of the input images.
+            feat_shape (tuple[int, int], optional): (H_f, W_f) of the (first) feature level;
+                needed by ``projection='official'`` (which normalises by the feature size).
 
         Returns:
             tuple[Tensor, Tensor]: reference points (B, T, N, H*W, Z, 2) normalised image
@@ -181,16 +236,37 @@ class BEVFormerEncoder(nn.Module):
         with torch.autocast(device_type=device.type, enabled=False):
             if bev_aug is None:
                 bev_aug = torch.eye(4, dtype=dtype, device=device).expand(bs, 4, 4)
-            aug2ego_t = torch.linalg.solve(ego2present.to(dtype),
-                                           bev_aug.to(dtype)[:, None])  # inv(E_t) A, (B,T,4,4)
+            ego2present = ego2present.to(dtype)
+            aug = bev_aug.to(dtype)[:, None]
+            if self.aug_order == 'present_first':
+                aug2ego_t = torch.linalg.solve(ego2present, aug)  # inv(E_t) A, (B, T, 4, 4)
+            else:
+                aug2ego_t = aug @ torch.linalg.inv(ego2present)  # A inv(E_t)
             aug2cam = torch.linalg.solve(cam2ego.to(dtype), aug2ego_t[:, :, None])  # (B,T,N,4,4)
-            proj = cam2img.to(dtype) @ aug2cam[..., :3, :]  # (B, T, N, 3, 4)
-            uvw = torch.einsum('btnij,pj->btnpi', proj, self.pillar_points(device, dtype))
-            depth = uvw[..., 2]
-            denom = depth.clamp(min=self.eps)
-            x = (uvw[..., 0] / denom + 0.5) / img_w
-            y = (uvw[..., 1] / denom + 0.5) / img_h
-            valid = (depth > self.eps) & (x >= 0) & (x <= 1) & (y >= 0) & (y <= 1)
+            if self.projection == 'default':
+                proj = cam2img.to(dtype) @ aug2cam[..., :3, :]  # (B, T, N, 3, 4)
+                uvw = torch.einsum('btnij,pj->btnpi', proj, self.pillar_points(device, dtype))
+                depth = uvw[..., 2]
+                denom = depth.clamp(min=self.eps)
+                x = (uvw[..., 0] / denom + 0.5) / img_w
+                y = (uvw[..., 1] / denom + 0.5) / img_h
+                valid = (depth > self.eps) & (x >= 0) & (x <= 1) & (y >= 0) & (y <= 1)
+            else:
+                if feat_shape is None:
+                    raise ValueError("BEVFormerEncoder: projection='official' needs feat_shape")
+                feat_h, feat_w = (float(s) for s in feat_shape)
+                # their single downsample factor (input width / feature width, 8 for EfficientViT)
+                scale = torch.ones(3, 3, dtype=dtype, device=device)
+                scale[0, 0] = scale[0, 2] = scale[1, 1] = scale[1, 2] = feat_w / img_w
+                k_feat = cam2img.to(dtype) * scale
+                cam = torch.einsum('btnij,pj->btnpi', aug2cam[..., :3, :],
+                                   self.pillar_points(device, dtype))
+                depth = cam[..., 2]
+                uvw = torch.einsum('btnij,btnpj->btnpi', k_feat, cam)
+                denom = uvw[..., 2].clamp(min=1e-6)
+                u, v = uvw[..., 0] / denom, uvw[..., 1] / denom
+                valid = (depth > 0) & (u >= 0) & (u < feat_w) & (v >= 0) & (v < feat_h)
+                x, y = u / feat_w, v / feat_h
             ref = torch.stack([x, y], -1)
         shape = (bs, num_frames, num_cams, self.bev_h * self.bev_w, self.num_z_anchors)
         return ref.view(*shape, 2), valid.view(*shape)
@@ -226,7 +302,7 @@ class BEVFormerEncoder(nn.Module):
         bs, num_frames = feats[0].shape[:2]
         h, w = self.bev_shape
         ref_cam, bev_mask = self.project_pillars(cam2img, cam2ego, ego2present, bev_aug,
-                                                 img_shape)
+                                                 img_shape, feats[0].shape[-2:])
         # Queries stay in the parameters' dtype (autocast handles mixed precision); reference
         # points stay in the float32 (or float64) projection dtype, never bf16 / fp16.
         query0 = self.bev_queries[None].expand(bs, -1, -1)

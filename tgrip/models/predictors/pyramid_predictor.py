@@ -57,6 +57,10 @@ class PyramidPredictor(BaseModule):
         num_blocks (int): blocks per encoder / decoder stage. Default 3.
         num_predictor_blocks (int): blocks per level of the predictor. Default 5.
         norm_cfg (dict), act_cfg (dict): of every block (BN, LeakyReLU).
+        skip_resize (str): how a decoder output is fitted to the next level: ``'crop'`` (default,
+            see the module docstring) or ``'bilinear'`` (bilinear resize, align_corners=True, the
+            authors' STconv).
+        down_shortcut (str): of the stride-2 blocks, see :class:`PyramidResBlock`.
     """
 
     def __init__(self,
@@ -69,8 +73,14 @@ class PyramidPredictor(BaseModule):
                  num_predictor_blocks: int = 5,
                  norm_cfg: dict = dict(type='BN'),
                  act_cfg: dict = dict(type='LeakyReLU', negative_slope=0.01),
+                 skip_resize: str = 'crop',
+                 down_shortcut: str = 'maxpool3',
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
+        if skip_resize not in ('crop', 'bilinear'):
+            raise ValueError("PyramidPredictor: skip_resize must be 'crop' or 'bilinear', got "
+                             f'{skip_resize!r}')
+        self.skip_resize = skip_resize
         if num_blocks < 1 or num_predictor_blocks < 1 or not mid_channels:
             raise ValueError('PyramidPredictor: need >= 1 level and >= 1 block per stage')
         self.in_channels = in_channels
@@ -80,7 +90,8 @@ class PyramidPredictor(BaseModule):
         self.mid_channels = tuple(mid_channels)
 
         def block(cin, cout, resample=None):
-            return PyramidResBlock(cin, cout, resample, norm_cfg=norm_cfg, act_cfg=act_cfg)
+            return PyramidResBlock(cin, cout, resample, norm_cfg=norm_cfg, act_cfg=act_cfg,
+                                   down_shortcut=down_shortcut)
 
         t_in, t_out = in_frames, out_frames
         self.encoder = nn.ModuleList()
@@ -108,6 +119,11 @@ class PyramidPredictor(BaseModule):
                 *[block(c * t_out, c * t_out) for _ in range(num_blocks - 1)]))
             prev = c
 
+    def _fit(self, x: Tensor, size: Sequence[int]) -> Tensor:
+        if self.skip_resize == 'crop' or tuple(x.shape[-2:]) == tuple(size):
+            return _match_size(x, size)
+        return nn.functional.interpolate(x, size=tuple(size), mode='bilinear', align_corners=True)
+
     def forward(self, x: Tensor) -> Tensor:
         """Args:
             x (Tensor): (B, T_in, C, H, W).
@@ -126,6 +142,6 @@ class PyramidPredictor(BaseModule):
             levels.append(predict(feat))
         out = levels[-1]
         for stage, level in zip(self.decoder, reversed(levels)):
-            out = stage(torch.cat((_match_size(out, level.shape[-2:]), level), dim=1))
-        out = _match_size(out, (h, w))
+            out = stage(torch.cat((self._fit(out, level.shape[-2:]), level), dim=1))
+        out = self._fit(out, (h, w))
         return out.view(b, self.out_frames, self.out_channels, h, w)

@@ -29,17 +29,21 @@ class DiffMotionModule(BaseModule):
         in_channels (int): channels per frame C (incl. any ego-motion channels).
         num_frames (int): T (>= 2).
         negative_slope (float): LeakyReLU slope of ``dt``. Default 0.1.
+        transpose_logits (bool): transpose the logit map in H and W before the softmax (the
+            authors' ``.mT``; needs a square grid). Default False.
     """
 
     def __init__(self,
                  in_channels: int,
                  num_frames: int,
                  negative_slope: float = 0.1,
+                 transpose_logits: bool = False,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         if num_frames < 2:
             raise ValueError(f'DiffMotionModule needs >= 2 frames, got {num_frames}')
         self.num_frames = num_frames
+        self.transpose_logits = transpose_logits
         self.diff_conv = nn.Conv2d((num_frames - 1) * in_channels, 1, 3, stride=2, padding=1)
         self.act = nn.LeakyReLU(negative_slope)
         self.scale_conv = nn.Conv2d(1, 1, 3, padding=1)
@@ -57,7 +61,13 @@ class DiffMotionModule(BaseModule):
         b, t, c, h, w = x.shape
         dt = self.act(self.diff_conv((x[:, 1:] - x[:, :-1]).reshape(b, (t - 1) * c, h, w)))
         scale = self.scale_conv(dt).amax(dim=(2, 3), keepdim=True)
-        logits = self.logit_conv(dt) * scale  # no H/W transpose (see module docstring)
+        logits = self.logit_conv(dt)
+        if self.transpose_logits:
+            if logits.shape[-1] != logits.shape[-2]:
+                raise ValueError('DiffMotionModule: transpose_logits needs a square grid, got '
+                                 f'{tuple(logits.shape[-2:])}')
+            logits = logits.mT
+        logits = logits * scale
         attn = logits.flatten(1).softmax(dim=1).view_as(logits)
         gain = self.gain_conv(dt).amax(dim=(2, 3), keepdim=True)
         prior = self.out_conv(attn * gain) + dt

@@ -37,10 +37,15 @@ from .triplet_tst_block import TripletTSTBlock
 __all__ = ['PredFormerTemporal', 'sinusoidal_embedding']
 
 
-def sinusoidal_embedding(num_positions: int, dim: int) -> Tensor:
+def sinusoidal_embedding(num_positions: int, dim: int, float32_angles: bool = False) -> Tensor:
     """Transformer sine/cosine table, vectorised.
 
     ``pe[n, 2i] = sin(n / 10000^(2i/dim))``, ``pe[n, 2i+1] = cos(n / 10000^(2i/dim))``.
+
+    Args:
+        num_positions (int), dim (int): table size.
+        float32_angles (bool): round the angles to float32 before sin / cos, as the authors'
+            table does (at n ~ 7500 that moves an angle by up to ~5e-4 rad); default: float64.
 
     Returns:
         Tensor: (num_positions, dim) float32.
@@ -48,8 +53,13 @@ def sinusoidal_embedding(num_positions: int, dim: int) -> Tensor:
     if dim % 2:
         raise ValueError(f'sinusoidal_embedding needs an even dim, got {dim}')
     pos = torch.arange(num_positions, dtype=torch.float64)[:, None]
-    inv_freq = torch.exp(torch.arange(0, dim, 2, dtype=torch.float64) * (-math.log(1e4) / dim))
-    angles = pos * inv_freq[None]
+    if float32_angles:
+        exponents = torch.arange(0, dim, 2, dtype=torch.float64) / dim
+        angles = (pos / torch.pow(10000.0, exponents)[None]).float()
+    else:
+        inv_freq = torch.exp(torch.arange(0, dim, 2, dtype=torch.float64)
+                             * (-math.log(1e4) / dim))
+        angles = pos * inv_freq[None]
     # interleave sin/cos along the last axis: (n, dim/2, 2) -> (n, dim)
     return torch.stack((angles.sin(), angles.cos()), dim=-1).flatten(1).float()
 
@@ -74,6 +84,10 @@ class PredFormerTemporal(BaseModule):
         drop_path_rate (float): DropPath of every layer. Default 0.1.
         use_motion_module (bool): add the difference-guided motion prior. Default True.
         input_skip (bool): add the input BEV to the output (needs C_out = C). Default False.
+        motion_transpose_logits (bool): the authors' ``.mT`` in the motion module (see
+            :class:`DiffMotionModule`). Default False.
+        pos_embed_float32_angles (bool): the authors' float32 positional-table angles (see
+            :func:`sinusoidal_embedding`). Default False.
     """
 
     def __init__(self,
@@ -92,6 +106,8 @@ class PredFormerTemporal(BaseModule):
                  drop_path_rate: float = 0.1,
                  use_motion_module: bool = True,
                  input_skip: bool = False,
+                 motion_transpose_logits: bool = False,
+                 pos_embed_float32_angles: bool = False,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         bev_h, bev_w = (int(s) for s in bev_size)
@@ -114,12 +130,15 @@ class PredFormerTemporal(BaseModule):
         num_patches = self.grid[0] * self.grid[1]
         token_in = in_channels + ego_channels
 
-        self.motion = DiffMotionModule(token_in, num_frames) if use_motion_module else None
+        self.motion = DiffMotionModule(
+            token_in, num_frames,
+            transpose_logits=motion_transpose_logits) if use_motion_module else None
         self.patch_embed = nn.Conv2d(token_in, embed_dim, patch_size, stride=patch_size)
         self.query = nn.Linear(num_frames * embed_dim, num_frames * embed_dim)
         self.register_buffer(
             'pos_embed',
-            sinusoidal_embedding(num_frames * num_patches, embed_dim).view(
+            sinusoidal_embedding(num_frames * num_patches, embed_dim,
+                                 pos_embed_float32_angles).view(
                 1, num_frames, num_patches, embed_dim),
             persistent=False)
         self.blocks = nn.ModuleList(

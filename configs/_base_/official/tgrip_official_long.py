@@ -1,0 +1,10 @@
+# The authors' TGRIP, long range (±50 m at 0.5 m), for their released checkpoints: the stage-2
+# long-range config with the model overrides of ../models/tgrip_official.py. A child adds the
+# teacher (its width is the semantic head's: 512 for CLIP-B/16, 768 for CLIP-L/14).
+_base_ = ['../stage2/tgrip_long.py', '../models/tgrip_official.py']
+
+model = _base_.official_model
+# the converted checkpoint (tools/model_converters/tgrip_official_to_mmengine.py); fine-tuning
+# starts from it, there is no stage 1
+stage1_config = None
+load_from = None
