@@ -21,7 +21,7 @@ import numpy as np
 
 __all__ = [
     'scale_matrix', 'translate_matrix', 'rotate_about', 'zoom_about', 'resize_matrix',
-    'compose_image_aug', 'transform_pixels', 'check_affine'
+    'compose_image_aug', 'transform_pixels', 'check_affine', 'authors_image_aug'
 ]
 
 
@@ -167,3 +167,40 @@ def check_affine(mat, name='affine'):
     if abs(np.linalg.det(arr[:2, :2])) < 1e-12:
         raise ValueError(f'{name} is singular: {arr.tolist()}')
     return arr
+
+
+def authors_image_aug(ori_hw, final_hw, scale, crop_sky, crop_zoom, rotate_deg):
+    """The authors' image affine (their training and validation draw), as they compute it.
+
+    Their matrix uses pixel *corner* coordinates, does not centre the resize, adds the sky crop
+    to the resized height and stretches the cropped height onto the output height (at validation
+    1600x900 -> 448x800: ``x' = 0.5 x``, ``y' = 0.5103 y - 11.23``: 22 top rows of the file dropped,
+    the rest stretched by about 2 %). Reproduced for their checkpoints only
+    (``MultiViewImageAug(style='authors')``).
+
+    Args:
+        ori_hw (tuple[int, int]): (H, W) of the file.
+        final_hw (tuple[int, int]): output (H, W).
+        scale (float): resize factor.
+        crop_sky (int): their sky crop in resized rows (added to the resized height).
+        crop_zoom (tuple): their zoom box (x0, y0, x1, y1) in resized pixels.
+        rotate_deg (float): rotation in degrees about the output centre (their sign).
+
+    Returns:
+        np.ndarray: (3, 3) file pixel -> output pixel.
+    """
+    res_w, res_h = ori_hw[1] * scale, ori_hw[0] * scale
+    out_h, out_w = final_hw
+    sx = out_w / (crop_zoom[2] - crop_zoom[0])
+    sy = out_h / (crop_zoom[3] - crop_zoom[1])
+    mat = np.eye(3)
+    mat[:2, :2] *= scale
+    mat[0, :2] *= sx
+    mat[1, :2] *= sy
+    mat[0, 2] += (out_w - res_w * sx) / 2
+    mat[1, 2] += (out_h - (res_h + crop_sky) * sy) / 2
+    theta = -rotate_deg * np.pi / 180
+    c, s = np.cos(theta), np.sin(theta)
+    x, y = out_w / 2, out_h / 2
+    rot = np.array([[c, -s, -x * c + y * s + x], [s, c, -x * s - y * c + y], [0., 0., 1.]])
+    return rot @ mat

@@ -11,8 +11,9 @@ convention of ``cv2.warpAffine`` and of ``p = K X / z``).
 import cv2
 import numpy as np
 from mmcv.transforms import BaseTransform
+from PIL import Image
 
-from tgrip.geometry.image_affine import check_affine, compose_image_aug
+from tgrip.geometry.image_affine import authors_image_aug, check_affine, compose_image_aug
 from tgrip.registry import TRANSFORMS
 
 __all__ = ['MultiViewImageAug']
@@ -22,6 +23,12 @@ _INTERPOLATIONS = {
     'bilinear': cv2.INTER_LINEAR,
     'bicubic': cv2.INTER_CUBIC,
     'lanczos': cv2.INTER_LANCZOS4,
+}
+_PIL_FILTERS = {
+    'nearest': Image.Resampling.NEAREST,
+    'bilinear': Image.Resampling.BILINEAR,
+    'bicubic': Image.Resampling.BICUBIC,
+    'lanczos': Image.Resampling.LANCZOS,
 }
 
 
@@ -83,6 +90,14 @@ class MultiViewImageAug(BaseTransform):
             Default (-2.5, 2.5).
         is_train (bool): random draws (True) or the deterministic validation affine (False).
         interpolation (str): 'nearest', 'bilinear', 'bicubic' or 'lanczos'. Default 'bilinear'.
+        style (str): ``'default'`` (the geometry above) or ``'authors'``: the images the
+            authors' released checkpoints were trained and evaluated on, for
+            ``configs/official/``: their affine (:func:`tgrip.geometry.image_affine.
+            authors_image_aug`: at validation 22 top rows of the file dropped and the height
+            stretched by ~2 %; in training their integer-truncated crop and zoom boxes, with
+            ``crop_top`` read as their kept fraction ``1 - crop_top``), warped with PIL's
+            ``Image.transform`` (use ``interpolation='nearest'``, PIL's and their default filter,
+            and decode the full-size file). The intrinsics follow as ``A @ K`` either way.
     """
 
     def __init__(self,
@@ -92,7 +107,11 @@ class MultiViewImageAug(BaseTransform):
                  zoom=(0.95, 1.05),
                  rotate=(-2.5, 2.5),
                  is_train=True,
-                 interpolation='bilinear'):
+                 interpolation='bilinear',
+                 style='default'):
+        if style not in ('default', 'authors'):
+            raise ValueError(f"style must be 'default' or 'authors', got {style!r}")
+        self.style = style
         self.final_size = tuple(int(v) for v in final_size)
         if len(self.final_size) != 2 or min(self.final_size) <= 0:
             raise ValueError(f'final_size must be a positive (H, W), got {final_size}')
@@ -114,9 +133,26 @@ class MultiViewImageAug(BaseTransform):
         """(T_in, N) arrays of scale, crop-top fraction (None = bottom aligned), zoom, rotation."""
         if not self.is_train:
             scale = np.full(shape, sum(self.resize_scale) / 2.0)
+            if self.style == 'authors':
+                scale = np.full(shape, float(np.mean(self.resize_scale)))
             return scale, None, np.ones(shape), np.zeros(shape)
         return tuple(np.random.uniform(lo, hi, size=shape)
                      for lo, hi in (self.resize_scale, self.crop_top, self.zoom, self.rotate))
+
+    def _authors_affine(self, ori_hw, scale, crop, zoom, rot):
+        """Their per-image affine and the fraction of the resized height they crop."""
+        new_w, new_h = int(ori_hw[1] * scale), int(ori_hw[0] * scale)
+        if self.is_train:
+            keep = 1.0 - crop  # their crop_up_pct draw
+            zoom_f = zoom
+        else:  # their validation: the means of the ranges, no zoom, no rotation
+            keep = float(np.mean([1.0 - self.crop_top[1], 1.0 - self.crop_top[0]]))
+            zoom_f, rot = 1.0, 0.0
+        crop_h = int((1 - keep) * new_h)
+        zh, zw = ((new_h - crop_h) * (1 - zoom_f)) // 2, (new_w * (1 - zoom_f)) // 2
+        box = (-zw, -zh, zw + new_w, zh + new_h - crop_h)
+        return authors_image_aug(ori_hw, self.final_size, scale, crop_h, box, rot), \
+            crop_h / new_h
 
     def transform(self, results):
         imgs = results['imgs']
@@ -137,16 +173,28 @@ class MultiViewImageAug(BaseTransform):
         flags = _INTERPOLATIONS[self.interpolation]
         for t in range(n_t):
             for n in range(n_c):
-                res_h = ori_hw[0] * scale[t, n]
-                c = (res_h - out_h) / res_h if crop is None else crop[t, n]
-                crop_used[t, n] = c
-                total = compose_image_aug(ori_hw, self.final_size, scale[t, n], c, zoom[t, n],
-                                          rot[t, n])
+                if self.style == 'authors':
+                    total, crop_used[t, n] = self._authors_affine(
+                        ori_hw, scale[t, n], None if crop is None else crop[t, n], zoom[t, n],
+                        rot[t, n])
+                else:
+                    res_h = ori_hw[0] * scale[t, n]
+                    c = (res_h - out_h) / res_h if crop is None else crop[t, n]
+                    crop_used[t, n] = c
+                    total = compose_image_aug(ori_hw, self.final_size, scale[t, n], c,
+                                              zoom[t, n], rot[t, n])
                 # The warp starts from the current pixels, not the file's: undo what came before.
                 mat = total @ np.linalg.inv(check_affine(prev[t, n], 'img_aug_mat'))
-                out_imgs[t, n] = cv2.warpAffine(
-                    imgs[t, n], mat[:2], (out_w, out_h), flags=flags,
-                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+                if self.style == 'authors':
+                    # PIL samples the input at inv(A) of each output pixel, as their loader does
+                    inv = np.linalg.inv(mat)
+                    out_imgs[t, n] = np.asarray(Image.fromarray(imgs[t, n]).transform(
+                        (out_w, out_h), Image.Transform.AFFINE, data=tuple(inv[:2].ravel()),
+                        resample=_PIL_FILTERS[self.interpolation]))
+                else:
+                    out_imgs[t, n] = cv2.warpAffine(
+                        imgs[t, n], mat[:2], (out_w, out_h), flags=flags,
+                        borderMode=cv2.BORDER_CONSTANT, borderValue=0)
                 new_cam2img[t, n] = mat @ cam2img[t, n]
                 aug_mat[t, n] = total
         results['imgs'] = out_imgs
@@ -160,4 +208,4 @@ class MultiViewImageAug(BaseTransform):
         return (f'{self.__class__.__name__}(final_size={self.final_size}, '
                 f'resize_scale={self.resize_scale}, crop_top={self.crop_top}, zoom={self.zoom}, '
                 f'rotate={self.rotate}, is_train={self.is_train}, '
-                f'interpolation={self.interpolation!r})')
+                f'interpolation={self.interpolation!r}, style={self.style!r})')
