@@ -16,27 +16,19 @@
 # for 70 epochs of nuScenes on GPUs. The BEV rigid augmentation is left out here: with so few
 # iterations it only slows learning (measured: IoU 0.11 with it vs 0.35 without, at ~250 its).
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
-          '../_base_/schedules/onecycle_70e.py', '../_base_/default_runtime.py']
+          '../_base_/schedules/demo_cpu.py']
 
 model = dict(bev_grid=_base_.bev_grid)  # the dataset's 80x80 grid (±40 m at 1 m)
 
 train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'BEVRigidAug']
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 
-# The paper's schedule shape (OneCycle from max/3, 5 % warm-up, linear to max/60, clip 5) at a
-# CPU scale: 12 epochs of 18 windows at batch 1 = 216 iterations, max lr 3e-3.
+# 12 epochs of 18 windows at batch 1 = 216 iterations, max lr 3e-3 (schedule shape: demo_cpu.py).
 max_epochs = 12
 lr = 3e-3
 optim_wrapper = dict(optimizer=dict(lr=lr))
-param_scheduler = [
-    dict(type='OneCycleLR', eta_max=lr, pct_start=0.05, div_factor=3.0, final_div_factor=20.0,
-         anneal_strategy='linear', begin=0, end=max_epochs, by_epoch=True,
-         convert_to_iter_based=True),
-]
+param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
 train_cfg = dict(max_epochs=max_epochs, val_interval=4)
+default_hooks = dict(checkpoint=dict(interval=4))
 
-default_hooks = dict(logger=dict(interval=18), checkpoint=dict(interval=4, max_keep_ckpts=1))
-log_processor = dict(window_size=18)
-vis_backends = [dict(type='LocalVisBackend')]
-visualizer = dict(vis_backends=vis_backends)
 custom_hooks = [dict(type='StageCheckpointHook', filename='stage1.pth')]

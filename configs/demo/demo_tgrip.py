@@ -16,8 +16,7 @@
 # synthetic; stage 2 is 72 more iterations, so any change of IoU / VPQ against stage 1 is
 # training noise and the extra iterations, not semantics. Real teachers: configs/tgrip_*.py.
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
-          '../_base_/schedules/onecycle_40e_finetune.py', '../_base_/default_runtime.py',
-          '../_base_/teachers/tiny.py']
+          '../_base_/schedules/demo_cpu.py', '../_base_/teachers/tiny.py']
 
 # the semantic head's width and the transform's teacher / cache follow `semantic_teacher` and
 # `semantic_cache` (late-bound by the tools: tgrip/utils/semantic_refs.py)
@@ -35,17 +34,9 @@ train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 max_epochs = 4
 lr = 3e-4
 optim_wrapper = dict(optimizer=dict(lr=lr))
-param_scheduler = [
-    dict(type='OneCycleLR', eta_max=lr, pct_start=0.05, div_factor=3.0, final_div_factor=20.0,
-         anneal_strategy='linear', begin=0, end=max_epochs, by_epoch=True,
-         convert_to_iter_based=True),
-]
+param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
 train_cfg = dict(max_epochs=max_epochs, val_interval=2)
-
-default_hooks = dict(logger=dict(interval=18), checkpoint=dict(interval=2, max_keep_ckpts=1))
-log_processor = dict(window_size=18)
-vis_backends = [dict(type='LocalVisBackend')]
-visualizer = dict(vis_backends=vis_backends)
+default_hooks = dict(checkpoint=dict(interval=2))
 
 stage1_config = 'configs/demo/demo_baseline.py'
 load_from = 'work_dirs/demo_baseline/stage1.pth'

@@ -4,9 +4,5 @@ _base_ = ['./onecycle_70e.py']
 max_epochs = 40
 lr = 3e-5
 optim_wrapper = dict(optimizer=dict(lr=lr))
-param_scheduler = [
-    dict(type='OneCycleLR', eta_max=lr, pct_start=0.05, div_factor=3.0, final_div_factor=20.0,
-         anneal_strategy='linear', begin=0, end=max_epochs, by_epoch=True,
-         convert_to_iter_based=True),
-]
+param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
 train_cfg = dict(max_epochs=max_epochs)

@@ -9,11 +9,12 @@ optim_wrapper = dict(
     optimizer=dict(type='AdamW', lr=lr, weight_decay=1e-7),
     clip_grad=dict(max_norm=5.0, norm_type=2))
 
-param_scheduler = [
-    dict(type='OneCycleLR', eta_max=lr, pct_start=0.05, div_factor=3.0, final_div_factor=20.0,
-         anneal_strategy='linear', begin=0, end=max_epochs, by_epoch=True,
-         convert_to_iter_based=True),
-]
+# The OneCycle shape without its peak and length: a config that re-binds `lr` / `max_epochs`
+# (which do not propagate into dicts built here) writes
+#     param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
+one_cycle = dict(type='OneCycleLR', pct_start=0.05, div_factor=3.0, final_div_factor=20.0,
+                 anneal_strategy='linear', begin=0, by_epoch=True, convert_to_iter_based=True)
+param_scheduler = [dict(one_cycle, eta_max=lr, end=max_epochs)]
 
 train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=max_epochs, val_interval=1)
 val_cfg = dict(type='ValLoop')

@@ -2,12 +2,6 @@
 # category prompt ("a photo of a car", ...; OpenCLIPTextTeacher), 512-d, long range
 # (±50 m at 0.5 m, 200 x 200 cells).
 # Paper: Table III "Text Class", long range.
-# Run:
-#     python tools/create_semantic_gt.py configs/ablations/cue/tgrip_clipb16_long_text.py
-#     bash tools/dist_train.sh configs/baseline_long.py 8  # stage 1 -> its stage1.pth
-#     bash tools/dist_train.sh configs/ablations/cue/tgrip_clipb16_long_text.py 8
-#     python tools/test.py configs/ablations/cue/tgrip_clipb16_long_text.py \
-#         work_dirs/tgrip_clipb16_long_text/best_bev_vpq_epoch_N.pth
 _base_ = ['../../tgrip_clipb16_long.py']
 
 # The same open_clip model and weights as the image teacher, its text tower; the cache keeps one

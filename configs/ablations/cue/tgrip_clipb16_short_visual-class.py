@@ -2,12 +2,6 @@
 # of the category prompt) from the same CLIP ViT-B/16 (FusedTeacher), 512-d, short range (±15 m at
 # 0.15 m, 200 x 200 cells; centre NMS kernel 13).
 # Paper: Table III "Visual + Class", short range.
-# Run:
-#     python tools/create_semantic_gt.py configs/ablations/cue/tgrip_clipb16_short_visual-class.py
-#     bash tools/dist_train.sh configs/baseline_short.py 8  # stage 1 -> its stage1.pth
-#     bash tools/dist_train.sh configs/ablations/cue/tgrip_clipb16_short_visual-class.py 8
-#     python tools/test.py configs/ablations/cue/tgrip_clipb16_short_visual-class.py \
-#         work_dirs/tgrip_clipb16_short_visual-class/best_bev_vpq_epoch_N.pth
 _base_ = ['../../tgrip_clipb16_short.py']
 
 # The same open_clip model and weights, image and text towers fused; its own cache store.

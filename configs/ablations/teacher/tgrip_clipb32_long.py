@@ -2,11 +2,5 @@
 # cells).
 # Paper: Table II "CLIP-B/32", long range. The stage-2 recipe with this teacher (nothing else
 # changes: the ablation is the teacher file).
-# Run:
-#     python tools/create_semantic_gt.py configs/ablations/teacher/tgrip_clipb32_long.py
-#     bash tools/dist_train.sh configs/baseline_long.py 8  # stage 1 -> its stage1.pth
-#     bash tools/dist_train.sh configs/ablations/teacher/tgrip_clipb32_long.py 8
-#     python tools/test.py configs/ablations/teacher/tgrip_clipb32_long.py \
-#         work_dirs/tgrip_clipb32_long/best_bev_vpq_epoch_N.pth
 _base_ = ['../../_base_/stage2/tgrip_long.py',
           '../../_base_/teachers/clip_b32.py']
