@@ -15,14 +15,8 @@ import numpy as np
 from mmengine.dataset import BaseDataset
 from mmengine.logging import print_log
 
+from tgrip.datasets.nuscenes_constants import CAM_ORDER, VEHICLE_CATEGORIES
 from tgrip.registry import DATASETS
-
-VEHICLE_CATEGORIES = (
-    'vehicle.bicycle', 'vehicle.bus.bendy', 'vehicle.bus.rigid', 'vehicle.car',
-    'vehicle.construction', 'vehicle.emergency.ambulance', 'vehicle.emergency.police',
-    'vehicle.motorcycle', 'vehicle.trailer', 'vehicle.truck')
-CAM_ORDER = ('CAM_FRONT_LEFT', 'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_BACK_LEFT', 'CAM_BACK',
-             'CAM_BACK_RIGHT')
 
 
 @DATASETS.register_module()

@@ -25,6 +25,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from tgrip.datasets.nuscenes_constants import VEHICLE_CATEGORIES
 from tgrip.geometry import inverse_rigid, quaternion_to_rotation
 
 __all__ = ['box_corners', 'project_boxes', 'plan_sample', 'square_crop', 'CROP_MODES',
@@ -32,10 +33,6 @@ __all__ = ['box_corners', 'project_boxes', 'plan_sample', 'square_crop', 'CROP_M
 
 CROP_MODES = ('pad', 'stretch')
 EXCLUSION_REASONS = ('visibility', 'no_camera', 'empty_crop')
-VEHICLE_CATEGORIES = (
-    'vehicle.bicycle', 'vehicle.bus.bendy', 'vehicle.bus.rigid', 'vehicle.car',
-    'vehicle.construction', 'vehicle.emergency.ambulance', 'vehicle.emergency.police',
-    'vehicle.motorcycle', 'vehicle.trailer', 'vehicle.truck')
 
 # Corner signs in the box frame (x along the length, y along the width, z up).
 _CORNER_SIGNS = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)],

@@ -26,9 +26,9 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 from pyquaternion import Quaternion
 
+from tgrip.datasets.nuscenes_constants import CAM_ORDER
+
 INFO_VERSION = 1
-CAM_ORDER = ('CAM_FRONT_LEFT', 'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_BACK_LEFT', 'CAM_BACK',
-             'CAM_BACK_RIGHT')
 SPLITS = {
     'v1.0-mini': ('mini_train', 'mini_val'),
     'v1.0-trainval': ('train', 'val'),

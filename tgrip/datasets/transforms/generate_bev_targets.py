@@ -10,15 +10,10 @@ this convention.
 import numpy as np
 from mmcv.transforms import BaseTransform
 
+from tgrip.datasets.nuscenes_constants import VEHICLE_CATEGORIES
 from tgrip.geometry import (boxes_bottom_corners, check_matrix, inverse_rigid, metric_to_cell,
                             parse_bev_grid, rasterize_footprints, yaw_only)
 from tgrip.registry import TRANSFORMS
-
-# The nuScenes categories containing "vehicle" (the authors' substring filter, §1.7).
-NUSCENES_VEHICLE_CATEGORIES = (
-    'vehicle.bicycle', 'vehicle.bus.bendy', 'vehicle.bus.rigid', 'vehicle.car',
-    'vehicle.construction', 'vehicle.emergency.ambulance', 'vehicle.emergency.police',
-    'vehicle.motorcycle', 'vehicle.trailer', 'vehicle.truck')
 
 # A Gaussian factor below exp(-_GAUSS_CUTOFF) (~1e-13) is treated as 0: the window this gives
 # (about 7.4 sigma) makes the windowed max equal to the authors' whole-grid max in float32.
@@ -103,7 +98,7 @@ class GenerateBEVTargets(BaseTransform):
 
     def __init__(self,
                  bev_grid=None,
-                 categories=NUSCENES_VEHICLE_CATEGORIES,
+                 categories=VEHICLE_CATEGORIES,
                  min_visibility=1,
                  centerness_sigma=3.0,
                  yaw_only=True,

@@ -14,14 +14,14 @@ import numpy as np
 from mmcv.transforms import BaseTransform
 from PIL import Image, ImageFile
 
+from tgrip.datasets.nuscenes_constants import CAM_ORDER
 from tgrip.geometry.image_affine import resize_matrix
 from tgrip.geometry.transforms import check_matrix
 from tgrip.registry import TRANSFORMS
 
 __all__ = ['LoadMultiViewImages', 'ImageLoadError', 'DEFAULT_CAM_ORDER']
 
-DEFAULT_CAM_ORDER = ('CAM_FRONT_LEFT', 'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_BACK_LEFT', 'CAM_BACK',
-                     'CAM_BACK_RIGHT')
+DEFAULT_CAM_ORDER = CAM_ORDER  # the info files' order
 _DECODE_FACTORS = {1.0: 1, 0.5: 2, 0.25: 4, 0.125: 8}  # libjpeg's DCT scaling supports these only
 
 

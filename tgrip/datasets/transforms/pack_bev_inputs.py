@@ -5,6 +5,7 @@ import numpy as np
 import torch
 from mmcv.transforms import BaseTransform
 
+from tgrip.geometry import ego_to_present, future_egomotion
 from tgrip.registry import TRANSFORMS
 from tgrip.structures import BEVDataSample
 
@@ -13,16 +14,6 @@ DEFAULT_TARGET_KEYS = ('gt_segmentation', 'gt_instance', 'gt_centerness', 'gt_of
 DEFAULT_META_KEYS = ('sample_idx', 'token', 'scene_token', 'scene_name', 'bev_grid',
                      'input_frames', 'output_frames', 'cam_order', 'img_shape', 'ori_shape',
                      'gt_instance_tokens')
-
-
-def _rigid_inverse(mat: np.ndarray) -> np.ndarray:
-    """Inverse of (..., 4, 4) rigid transforms (R^T, -R^T t), exact and cheap."""
-    inv = np.zeros_like(mat)
-    rot_t = np.swapaxes(mat[..., :3, :3], -1, -2)
-    inv[..., :3, :3] = rot_t
-    inv[..., :3, 3] = -(rot_t @ mat[..., :3, 3:4])[..., 0]
-    inv[..., 3, 3] = 1.0
-    return inv
 
 
 @TRANSFORMS.register_module()
@@ -56,11 +47,10 @@ class PackBEVInputs(BaseTransform):
                              f'{results.get("token")}')
         ego2global = np.stack([np.asarray(info['ego2global'], dtype=np.float64)
                                for info in results['input_infos']])
-        present_inv = _rigid_inverse(np.asarray(results['present_ego2global'], np.float64))
-        ego2present = present_inv[None] @ ego2global
+        ego2present = ego_to_present(ego2global, results['present_ego2global'])
+        # the motion into frame t is the forward motion out of frame t-1
         ego_prev2cur = np.repeat(np.eye(4)[None], len(ego2global), axis=0)
-        if len(ego2global) > 1:
-            ego_prev2cur[1:] = _rigid_inverse(ego2global[1:]) @ ego2global[:-1]
+        ego_prev2cur[1:] = future_egomotion(ego2global)[:-1]
         bev_aug = np.asarray(results.get('bev_aug', np.eye(4)), dtype=np.float64)
 
         inputs = dict(
