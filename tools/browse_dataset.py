@@ -8,18 +8,13 @@ frame (segmentation, instances coloured, flow arrows, centerness).
 import argparse
 import os
 import os.path as osp
-import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+import cv2
+import numpy as np
+from mmengine.config import DictAction
+from mmengine.registry import init_default_scope
 
-import cv2  # noqa: E402
-import numpy as np  # noqa: E402
-from mmengine.config import DictAction  # noqa: E402
-from mmengine.registry import init_default_scope  # noqa: E402
-
-from tgrip.utils.config_loading import load_config  # noqa: E402
+from tgrip.utils.config_loading import load_config
 
 
 def parse_args(argv=None):

@@ -4,15 +4,9 @@
 writes ``<data-root>/tgrip_infos_{train,val}.pkl`` (see tgrip/datasets/converters).
 """
 import argparse
-import os.path as osp
-import sys
 import time
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
-
-from tgrip.datasets.converters import create_nuscenes_infos  # noqa: E402
+from tgrip.datasets.converters import create_nuscenes_infos
 
 
 def parse_args(argv=None):

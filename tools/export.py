@@ -21,16 +21,11 @@ import argparse
 import copy
 import os
 import os.path as osp
-import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+import torch
+from mmengine.config import Config, DictAction
 
-import torch  # noqa: E402
-from mmengine.config import Config, DictAction  # noqa: E402
-
-from tgrip.utils import (load_local_checkpoint, register_all_modules,  # noqa: E402
+from tgrip.utils import (load_local_checkpoint, register_all_modules,
                          resolve_semantic_refs)
 
 # meta entries worth keeping (provenance); everything else in meta is training state

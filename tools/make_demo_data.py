@@ -8,14 +8,9 @@ The result loads with the unmodified devkit: ``NuScenes('v1.0-mini', dataroot='d
 Works from any working directory.
 """
 import argparse
-import os.path as osp
 import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
-
-from tgrip.datasets.synthetic import (demo_args, generate_demo_dataroot,  # noqa: E402
+from tgrip.datasets.synthetic import (demo_args, generate_demo_dataroot,
                                       read_demo_args)
 
 

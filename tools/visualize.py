@@ -16,13 +16,9 @@ import os
 import os.path as osp
 import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+from mmengine.config import DictAction
 
-from mmengine.config import DictAction  # noqa: E402
-
-from tgrip.utils.config_loading import load_config  # noqa: E402
+from tgrip.utils.config_loading import load_config
 
 
 def parse_args(argv=None):

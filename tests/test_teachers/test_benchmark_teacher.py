@@ -1,5 +1,6 @@
 """tools/benchmark.py --teacher: crops/s and bytes per embedding on the demo data."""
 from tests.fixtures.teacher_fixtures import DEMO_TEACHER_CFG, load_tool
+from tgrip.utils.benchmarking import store_bytes
 
 
 def test_benchmark_teacher_section(demo_dataroot, tmp_path, capsys):
@@ -16,6 +17,6 @@ def test_benchmark_teacher_section(demo_dataroot, tmp_path, capsys):
     assert storage['matrix_bytes_per_embedding'] == 64  # 32-d float16
     assert storage['bytes_per_embedding'] > 64 and storage['embeddings'] >= 40
     # 768-d fp16 for all nuScenes vehicles: the figure the paper quotes (~1 GB)
-    assert 0.5e9 < bench.store_bytes(662856, 34149, 768) < 1.2e9
+    assert 0.5e9 < store_bytes(662856, 34149, 768) < 1.2e9
     out = capsys.readouterr().out
     assert 'crops/s' in out and 'B/embedding' in out and 'GB' in out

@@ -4,6 +4,8 @@ Importing this package does not import open_clip (it is loaded when a teacher is
 built), so the data pipeline can use the cache reader cheaply.
 """
 from .base_teacher import BaseSemanticTeacher, describe_teacher, teacher_slug
+from .cache_build_lock import CacheBuildLock, CacheLockedError
+from .cache_builder import build_semantic_cache
 from .crops import (CROP_MODES, EXCLUSION_REASONS, VEHICLE_CATEGORIES, box_corners, plan_sample,
                     project_boxes, square_crop)
 from .fused_teacher import FusedTeacher
@@ -24,5 +26,5 @@ __all__ = [
     'square_crop', 'box_corners', 'project_boxes', 'CROP_MODES', 'EXCLUSION_REASONS',
     'VEHICLE_CATEGORIES', 'CATEGORY_PROMPTS', 'BACKGROUND_PROMPT', 'TINY_CLIP_NAME',
     'TINY_CLIP_CONFIG', 'register_tiny_clip', 'ImageCrops', 'plan_shard', 'encode_shards',
-    'text_table'
+    'text_table', 'CacheBuildLock', 'CacheLockedError', 'build_semantic_cache'
 ]

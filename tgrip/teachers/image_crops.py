@@ -1,4 +1,5 @@
-"""The encoding side of ``tools/create_semantic_gt.py`` (also timed by ``tools/benchmark.py``).
+"""The encoding side of the teacher pass (:mod:`tgrip.teachers.cache_builder`), also timed by
+``tools/benchmark.py``.
 
 :func:`plan_shard` turns a shard of sample infos into rows (one per kept annotation, sample order
 then annotation order), exclusions, and one *job* per image (all crops of one camera image of one

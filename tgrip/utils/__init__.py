@@ -1,9 +1,9 @@
 from .checkpoint import load_local_checkpoint, patch_checkpoint_loading
 from .config_loading import load_config
-from .dist_env import setup_cpu_distributed, teardown_distributed
+from .dist_env import init_distributed, setup_cpu_distributed, teardown_distributed
 from .semantic_refs import resolve_semantic_refs
 from .setup_env import register_all_modules
 
 __all__ = ['register_all_modules', 'patch_checkpoint_loading', 'load_local_checkpoint',
            'setup_cpu_distributed', 'teardown_distributed', 'resolve_semantic_refs',
-           'load_config']
+           'load_config', 'init_distributed']

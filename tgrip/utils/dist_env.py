@@ -13,7 +13,7 @@ import os
 import torch
 import torch.distributed as dist
 
-__all__ = ['setup_cpu_distributed', 'teardown_distributed']
+__all__ = ['init_distributed', 'setup_cpu_distributed', 'teardown_distributed']
 
 
 def setup_cpu_distributed(cfg, launcher: str) -> bool:
@@ -46,6 +46,22 @@ def setup_cpu_distributed(cfg, launcher: str) -> bool:
     if not any(h.get('type') == 'SyncBuffersHook' for h in hooks):
         hooks.append(dict(type='SyncBuffersHook'))
     cfg.custom_hooks = hooks
+    return True
+
+
+def init_distributed(launcher: str) -> bool:
+    """Start the process group of a script that runs without a Runner. Returns True if it did.
+
+    GPUs: mmengine's ``init_dist`` (nccl, one GPU per local rank). CPUs under torchrun: a gloo
+    group from torchrun's environment (``init_dist`` would call ``torch.cuda.set_device``).
+    """
+    if launcher == 'none':
+        return False
+    if launcher == 'pytorch' and not torch.cuda.is_available():
+        dist.init_process_group(backend='gloo')
+    else:
+        from mmengine.dist import init_dist
+        init_dist(launcher, backend='nccl' if torch.cuda.is_available() else 'gloo')
     return True
 
 

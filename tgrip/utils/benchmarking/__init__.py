@@ -1,0 +1,11 @@
+"""The measurements behind ``tools/benchmark.py``, one module per kind: the data pipeline, the
+semantic teacher, the network and the post-processing + metric. Each ``bench_*`` returns rows
+(dicts) that :func:`format_table` prints; :func:`machine` names where they were taken."""
+from .data import bench_data
+from .metric import bench_metric
+from .model import bench_model
+from .report import format_table, machine
+from .teacher import NUSCENES_TRAINVAL, bench_teacher, store_bytes
+
+__all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_metric', 'format_table',
+           'machine', 'store_bytes', 'NUSCENES_TRAINVAL']
