@@ -190,3 +190,61 @@ def test_two_process_gloo_run_equals_single_process(tmp_path, cache_root, demo_d
     with open(osp.join(store, 'build_info.json')) as f:
         assert json.load(f)['world_size'] == 2
     assert result_bytes(store) == result_bytes(store_of(cache_root))
+
+
+def test_unusable_infos_files_are_refused_naming_the_file(tmp_path, demo_dataroot):
+    tool = load_tool('create_semantic_gt')
+    real = osp.join(demo_dataroot, 'tgrip_infos_train.pkl')
+    with open(real, 'rb') as f:
+        raw = f.read()
+    empty, no_samples, truncated = (str(tmp_path / n) for n in ('empty.pkl', 'none.pkl',
+                                                                 'half.pkl'))
+    open(empty, 'wb').close()
+    mmengine.dump(dict(metainfo=mmengine.load(real)['metainfo'], data_list=[]), no_samples)
+    with open(truncated, 'wb') as f:
+        f.write(raw[:len(raw) // 2])
+    root = tmp_path / 'cache'
+    for path, words in ((empty, 'is empty'), (no_samples, 'lists no samples'),
+                        (truncated, 'cannot be read')):
+        args = tool_args(demo_dataroot, str(root)) + [f'train_dataloader.dataset.ann_file={path}']
+        with pytest.raises(ValueError) as err:
+            tool.main(args)
+        assert path in str(err.value) and words in str(err.value)
+    assert not root.exists()  # refused before anything was written
+
+
+HOLD_LOCK = """
+import sys
+from tgrip.teachers import CacheBuildLock
+CacheBuildLock(sys.argv[1]).acquire()
+print('locked', flush=True)
+sys.stdin.read()
+"""
+
+
+def test_second_pass_on_a_store_is_refused_until_the_holder_dies(tmp_path, cache_root,
+                                                                 demo_dataroot, capsys):
+    import socket
+
+    from tgrip.teachers import CacheLockedError
+    tool = load_tool('create_semantic_gt')
+    root = str(tmp_path / 'cache')
+    store = store_of(root)
+    holder = subprocess.Popen([sys.executable, '-c', HOLD_LOCK, store], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == 'locked'
+        with pytest.raises(CacheLockedError) as err:
+            tool.main(tool_args(demo_dataroot, root))
+        msg = str(err.value)
+        assert f'pid {holder.pid} on host {socket.gethostname()}' in msg and store in msg
+        assert not osp.exists(store)  # refused at start: nothing written
+    finally:
+        holder.kill()  # dies holding the lock: its file and record stay behind
+        holder.wait()
+    assert osp.isfile(store + '.lock')
+    summary = tool.main(tool_args(demo_dataroot, root))
+    assert summary['status'] == 'built'
+    assert f'left by pid {holder.pid}' in capsys.readouterr().out
+    assert not osp.exists(store + '.lock')  # released when the pass ends
+    assert result_bytes(store) == result_bytes(store_of(cache_root))
