@@ -359,3 +359,39 @@ def test_missing_camera(tmp_path):
     del window.infos[0]['cams']['CAM_FRONT']
     with pytest.raises(KeyError, match='CAM_FRONT.*token_t0'):
         LoadMultiViewImages()(window.results())
+
+
+def test_authors_style_reproduces_their_validation_images():
+    """style='authors': their affine (x' = 0.5 x, y' = 0.5103 y - 11.23 at 1600x900 -> 448x800),
+    sampled by PIL NEAREST at inv(A) of each output pixel centre, intrinsics A @ K."""
+    h, w = 900, 1600
+    rows, cols = np.meshgrid(np.arange(h), np.arange(w), indexing='ij')
+    # every pixel encodes its own (row, col): 3 channels of base-256 digits
+    code = rows * w + cols
+    img = np.stack([code // 65536, (code // 256) % 256, code % 256], -1).astype(np.uint8)
+    k = np.array([[1266., 0., 816.], [0., 1266., 491.], [0., 0., 1.]])
+    res = MultiViewImageAug(final_size=(448, 800), resize_scale=(0.495, 0.505),
+                            crop_top=(0.0, 0.05), is_train=False, interpolation='nearest',
+                            style='authors')(dict(imgs=img[None, None], cam2img=k[None, None]))
+    a = res['img_aug_mat'][0, 0]
+    np.testing.assert_allclose(a[0], [0.5, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(a[1], [0.0, 0.5 * 448 / 439, (448 - 461 * 448 / 439) / 2],
+                               atol=1e-12)
+    assert abs(a[1, 1] - 0.5103) < 1e-4 and abs(a[1, 2] + 11.23) < 1e-2
+    np.testing.assert_allclose(res['cam2img'][0, 0], a @ k, atol=1e-9)
+    out = res['imgs'][0, 0].astype(np.int64)
+    got = out[..., 0] * 65536 + out[..., 1] * 256 + out[..., 2]
+    # output pixel (r, c) shows file pixel floor(inv(A) (c + 0.5, r + 0.5))
+    r_out, c_out = np.meshgrid(np.arange(448), np.arange(800), indexing='ij')
+    src = np.linalg.inv(a) @ np.stack([c_out + 0.5, r_out + 0.5, np.ones_like(c_out)]).reshape(3, -1)
+    src_c, src_r = np.floor(src[0]).astype(int), np.floor(src[1]).astype(int)
+    inside = (src_r >= 0) & (src_r < h)
+    assert inside.mean() > 0.99  # the stretch reaches the bottom edge
+    expect = (src_r * w + src_c).reshape(448, 800)
+    match = (got == expect) | ~inside.reshape(448, 800)
+    assert match.mean() > 0.999, match.mean()  # PIL rounds a few exact half-way cases its way
+    assert got[0].min() >= 22 * w  # the top 22 rows of the file are gone
+    # the default style keeps the geometry centred (2 rows dropped, no stretch)
+    dflt = MultiViewImageAug(final_size=(448, 800), is_train=False)(
+        dict(imgs=img[None, None], cam2img=k[None, None]))
+    assert abs(dflt['img_aug_mat'][0, 0][1, 1] - 0.5) < 1e-12
