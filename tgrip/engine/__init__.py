@@ -8,9 +8,10 @@ Runner has been built yet (the tgrip registries list this package in their ``loc
 import mmengine.hooks  # noqa: F401
 import mmengine.optim  # noqa: F401
 
-from .hooks import (BEVVisualizationHook, RandomStateHook, RankZeroLoggerHook,
-                    StageCheckpointHook)
+from .hooks import (BEVVisualizationHook, CheckpointGuardHook, RandomStateHook,
+                    RankZeroLoggerHook, StageCheckpointHook, add_checkpoint_guard)
 from .worker_seeding import seed_worker_from_torch
 
 __all__ = ['RandomStateHook', 'StageCheckpointHook', 'BEVVisualizationHook',
-           'RankZeroLoggerHook', 'seed_worker_from_torch']
+           'RankZeroLoggerHook', 'seed_worker_from_torch', 'CheckpointGuardHook',
+           'add_checkpoint_guard']

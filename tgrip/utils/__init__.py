@@ -1,4 +1,6 @@
-from .checkpoint import load_local_checkpoint, patch_checkpoint_loading
+from .checkpoint import (CheckpointError, CheckpointMismatchError, CheckpointReadError,
+                         UnsafeCheckpointError, load_local_checkpoint, patch_checkpoint_loading,
+                         safe_torch_load)
 from .config_loading import load_config
 from .dist_env import setup_cpu_distributed, teardown_distributed
 from .semantic_refs import resolve_semantic_refs
@@ -6,4 +8,5 @@ from .setup_env import register_all_modules
 
 __all__ = ['register_all_modules', 'patch_checkpoint_loading', 'load_local_checkpoint',
            'setup_cpu_distributed', 'teardown_distributed', 'resolve_semantic_refs',
-           'load_config']
+           'load_config', 'safe_torch_load', 'CheckpointError', 'UnsafeCheckpointError',
+           'CheckpointReadError', 'CheckpointMismatchError']

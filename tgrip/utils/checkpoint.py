@@ -1,33 +1,429 @@
-"""Checkpoint loading that works with mmengine 0.10.x on torch >= 2.6.
+"""Checkpoint files that cannot run code, are never half-written, and fit the model they load into.
 
-torch 2.6 made ``torch.load(weights_only=True)`` the default. mmengine 0.10.7 calls
-``torch.load(filename, map_location=...)`` for local files, and its checkpoints hold pickled
-objects beyond tensors (the message hub's ``HistoryBuffer``, numpy scalars, the config), so
-``--resume`` and ``load_from`` fail with an ``UnpicklingError``. We re-register mmengine's loader
-for local paths (its official ``CheckpointLoader.register_scheme`` extension point) with
-``weights_only=False``. That is safe only for files the user chose to load, which is what
-``load_from`` / ``--resume`` mean; nothing is loaded implicitly from elsewhere.
+Loading. A ``.pth`` is a pickle: loaded with ``weights_only=False`` it can call any function (a
+crafted file passed to ``tools/test.py``, ``--resume`` or ``load_from`` would run code).
+Everything here loads with ``torch.load(weights_only=True)`` and an explicit allowlist of the
+globals an mmengine 0.10 checkpoint of this project holds besides tensors: numpy arrays, scalars
+and dtypes (under the numpy 1 *and* numpy 2 module names, so a file written with either loads
+with either). Nothing else is allowed; a refused file raises :class:`UnsafeCheckpointError`
+naming the global and the file.
+
+Two parts of an mmengine checkpoint would need ``builtins.getattr``, which no allowlist may hold
+(it reaches any attribute of anything): the message hub's ``HistoryBuffer`` objects (their pickle
+carries ``getattr(HistoryBuffer, 'min')`` ... and their ``__setstate__`` rewrites a class-level
+table) and the param schedulers' ``anneal_func`` (``getattr(OneCycleParamScheduler,
+'_annealing_cos')``). So :func:`atomic_save_checkpoint` writes them as plain data (a history
+buffer as its arrays; no function objects: a resumed scheduler keeps the function its config
+built), and the loader rebuilds real ``HistoryBuffer`` objects. Files written before this (with
+those globals) still load: the two class names resolve to inert stand-ins, and ``getattr`` to a
+function that accepts exactly those lookups and returns a marker that is then dropped.
+
+Saving. :func:`atomic_save_checkpoint` writes to a temporary name in the same folder, fsyncs and
+renames, so a killed or disk-full save never leaves a truncated file under the final name.
+
+:func:`patch_checkpoint_loading` installs both into mmengine (its ``CheckpointLoader`` scheme for
+local paths and the runner's ``save_checkpoint``); the tools call it first.
 """
+import glob
+import os
 import os.path as osp
+import pickle
+import re
+import zipfile
+from typing import Any, Callable, Iterable, List, Optional, Sequence, Tuple, Union
 
+import numpy as np
 import torch
-from mmengine.runner.checkpoint import CheckpointLoader
 
-_PATCHED = False
+__all__ = [
+    'safe_torch_load', 'load_local_checkpoint', 'atomic_save_checkpoint', 'to_safe_checkpoint',
+    'patch_checkpoint_loading', 'checkpoint_problem', 'find_resumable_checkpoint',
+    'check_state_dict_coverage', 'CheckpointError', 'UnsafeCheckpointError',
+    'CheckpointReadError', 'CheckpointMismatchError'
+]
+
+AllowedGlobal = Union[Callable, Tuple[Any, str]]
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be used."""
+
+
+class UnsafeCheckpointError(CheckpointError, pickle.UnpicklingError):
+    """The file needs a global outside the allowlist (loading it could run code)."""
+
+
+class CheckpointReadError(CheckpointError):
+    """The file is truncated, empty or not a torch checkpoint."""
+
+
+class CheckpointMismatchError(CheckpointError, ValueError):
+    """The checkpoint does not fit the model / config it is loaded into."""
+
+
+# -- stand-ins for the legacy (getattr-carrying) parts of old mmengine checkpoints ----------------
+class _Dropped:
+    """What a legacy ``getattr`` resolves to; removed from the loaded checkpoint."""
+
+
+_DROPPED = _Dropped()
+
+
+class _LegacyHistoryBuffer:
+    """Inert stand-in for ``mmengine.logging.HistoryBuffer`` (no ``__setstate__``)."""
+
+
+class _LegacySchedulerRef:
+    """Inert stand-in for a param-scheduler class (not callable)."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+
+_HISTORY_STATS = ('min', 'max', 'current', 'mean')
+
+
+def _legacy_getattr(obj, name):
+    """``builtins.getattr`` as an old mmengine checkpoint uses it, and nothing else."""
+    if (obj is _LegacyHistoryBuffer and name in _HISTORY_STATS) or (
+            isinstance(obj, _LegacySchedulerRef) and isinstance(name, str)
+            and name.startswith('_annealing_')):
+        return _DROPPED
+    raise pickle.UnpicklingError(f'Unsupported global: getattr({obj!r}, {name!r}) (only the '
+                                 'lookups of old mmengine history buffers / schedulers are '
+                                 'allowed)')
+
+
+def _numpy_globals() -> List[Tuple[Any, str]]:
+    """numpy's pickling globals under both the numpy 1 and numpy 2 module names."""
+    try:
+        from numpy._core import multiarray
+    except ImportError:  # numpy < 1.26 has only numpy.core
+        from numpy.core import multiarray
+    out = []
+    for mod in ('numpy.core', 'numpy._core'):
+        out += [(multiarray._reconstruct, f'{mod}.multiarray._reconstruct'),
+                (multiarray.scalar, f'{mod}.multiarray.scalar')]
+    out += [(np.ndarray, 'numpy.ndarray'), (np.dtype, 'numpy.dtype')]
+    dtypes = getattr(np, 'dtypes', None)  # numpy >= 1.25: one class per dtype
+    if dtypes is not None:
+        out += [(getattr(dtypes, n), f'numpy.dtypes.{n}') for n in dir(dtypes)
+                if n.endswith('DType') and isinstance(getattr(dtypes, n), type)]
+    return out
+
+
+def _legacy_mmengine_globals() -> List[Tuple[Any, str]]:
+    out = [(_legacy_getattr, 'builtins.getattr'), (_legacy_getattr, '__builtin__.getattr'),
+           (_LegacyHistoryBuffer, 'mmengine.logging.history_buffer.HistoryBuffer')]
+    import mmengine.optim.scheduler as schedulers
+    from mmengine.optim.scheduler.param_scheduler import _ParamScheduler
+    for value in vars(schedulers).values():
+        if isinstance(value, type) and issubclass(value, _ParamScheduler):
+            name = f'{value.__module__}.{value.__qualname__}'
+            out.append((_LegacySchedulerRef(name), name))
+    return out
+
+
+_ALLOWED: Optional[List[Tuple[Any, str]]] = None
+
+
+def allowed_globals() -> List[Tuple[Any, str]]:
+    """The allowlist: ``(object, 'module.name')`` pairs (beyond torch's own tensor globals)."""
+    global _ALLOWED
+    if _ALLOWED is None:
+        _ALLOWED = _numpy_globals() + _legacy_mmengine_globals()
+    return list(_ALLOWED)
+
+
+_GLOBAL_RE = re.compile(r'GLOBAL (\S+)|unsupported GLOBAL (\S+)|unrecognized function (.+?)(?:$|\n)'
+                        r'|getattr\((.+?)\) \(only')
+
+
+def _refused_global(message: str) -> str:
+    match = _GLOBAL_RE.search(message)
+    if not match:
+        return 'an object outside the allowlist'
+    return next(g for g in match.groups() if g)
+
+
+def safe_torch_load(path: str, map_location=None,
+                    extra_allowed: Iterable[AllowedGlobal] = ()) -> Any:
+    """``torch.load(path, weights_only=True)`` with this project's allowlist.
+
+    Args:
+        path (str): a local file.
+        map_location: as for ``torch.load``.
+        extra_allowed: more globals to allow for this load: objects (allowed under their
+            ``__module__.__qualname__``) or ``(object, 'module.name')`` pairs.
+
+    Returns:
+        the loaded object, with old mmengine history buffers rebuilt (see the module docstring).
+
+    Raises:
+        FileNotFoundError: no such file.
+        UnsafeCheckpointError: the file needs a global outside the allowlist (named, with the
+            file).
+        CheckpointReadError: the file is truncated, empty or not a torch file.
+    """
+    path = osp.expanduser(str(path))
+    if not osp.isfile(path):
+        raise FileNotFoundError(f'checkpoint file "{path}" does not exist')
+    allowed = allowed_globals() + list(extra_allowed)
+    try:
+        with torch.serialization.safe_globals(allowed):
+            obj = torch.load(path, map_location=map_location, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        problem = checkpoint_problem(path)
+        if problem is not None:
+            raise CheckpointReadError(f'checkpoint "{path}" cannot be read: {problem}') from None
+        name = _refused_global(str(exc))
+        raise UnsafeCheckpointError(
+            f'checkpoint "{path}" refused: it needs the global {name}, which is not on the '
+            'allowlist of a weights-only load (loading it could run code). Checkpoints written '
+            'by tgrip / mmengine never need it; load only files from a source you trust.'
+        ) from None
+    except (RuntimeError, EOFError, OSError, ValueError) as exc:
+        problem = checkpoint_problem(path) or str(exc).splitlines()[0]
+        raise CheckpointReadError(f'checkpoint "{path}" cannot be read: {problem}') from None
+    return restore_mmengine_state(obj)
 
 
 def load_local_checkpoint(filename: str, map_location=None) -> dict:
-    """Load a local checkpoint file written by mmengine (or any torch.save) in full."""
-    filename = osp.expanduser(filename)
-    if not osp.isfile(filename):
-        raise FileNotFoundError(f'checkpoint file "{filename}" does not exist')
-    return torch.load(filename, map_location=map_location, weights_only=False)
+    """A local checkpoint, loaded safely (:func:`safe_torch_load`); mmengine's loader signature."""
+    return safe_torch_load(filename, map_location=map_location)
+
+
+# -- plain-data form of the message hub / schedulers ----------------------------------------------
+_BUFFER_MARK = '__tgrip_history_buffer__'
+
+
+def _buffer_to_plain(buf) -> dict:
+    return {_BUFFER_MARK: 1, 'log_history': np.asarray(buf._log_history),
+            'count_history': np.asarray(buf._count_history), 'max_length': int(buf.max_length)}
+
+
+def _plain_to_buffer(value):
+    from mmengine.logging import HistoryBuffer
+    if isinstance(value, dict) and value.get(_BUFFER_MARK):
+        return HistoryBuffer(value['log_history'], value['count_history'], value['max_length'])
+    if isinstance(value, _LegacyHistoryBuffer):
+        state = vars(value)
+        return HistoryBuffer(state.get('_log_history', []), state.get('_count_history', []),
+                             state.get('max_length', 1000000))
+    return value
+
+
+def _scheduler_states(ckpt: dict) -> List[dict]:
+    states = ckpt.get('param_schedulers')
+    if isinstance(states, dict):  # one list per optimizer
+        return [s for group in states.values() for s in group if isinstance(s, dict)]
+    return [s for s in (states or []) if isinstance(s, dict)]
+
+
+def to_safe_checkpoint(checkpoint: dict) -> dict:
+    """A shallow copy of an mmengine checkpoint that a weights-only load can read: history
+    buffers as plain arrays, no function objects in the scheduler states."""
+    from mmengine.logging import HistoryBuffer
+    if not isinstance(checkpoint, dict):
+        return checkpoint
+    out = dict(checkpoint)
+    hub = out.get('message_hub')
+    if isinstance(hub, dict) and isinstance(hub.get('log_scalars'), dict):
+        hub = dict(hub)
+        hub['log_scalars'] = type(hub['log_scalars'])(
+            (k, _buffer_to_plain(v) if isinstance(v, HistoryBuffer) else v)
+            for k, v in hub['log_scalars'].items())
+        out['message_hub'] = hub
+    schedulers = out.get('param_schedulers')
+
+    def clean(state):
+        return {k: v for k, v in state.items() if not callable(v) or isinstance(v, torch.Tensor)
+                } if isinstance(state, dict) else state
+
+    if isinstance(schedulers, dict):
+        out['param_schedulers'] = {n: [clean(s) for s in group] for n, group in schedulers.items()}
+    elif isinstance(schedulers, list):
+        out['param_schedulers'] = [clean(s) for s in schedulers]
+    return out
+
+
+def restore_mmengine_state(obj: Any) -> Any:
+    """Real ``HistoryBuffer`` objects in the message hub; legacy markers dropped."""
+    if not isinstance(obj, dict):
+        return obj
+    hub = obj.get('message_hub')
+    if isinstance(hub, dict) and isinstance(hub.get('log_scalars'), dict):
+        scalars = hub['log_scalars']
+        for key in list(scalars):
+            scalars[key] = _plain_to_buffer(scalars[key])
+    for state in _scheduler_states(obj):
+        for key in [k for k, v in state.items() if isinstance(v, _Dropped)]:
+            del state[key]
+    return obj
+
+
+# -- atomic writes --------------------------------------------------------------------------------
+def _is_local(path: str) -> bool:
+    return '://' not in str(path)
+
+
+def atomic_save_checkpoint(checkpoint: dict, filename: str, file_client_args=None,
+                           backend_args=None) -> None:
+    """mmengine's ``save_checkpoint``, safe to load weights-only and atomic for local files.
+
+    The file is written as ``.<name>.tmp-<pid>`` beside its final name, flushed to disk and
+    renamed (``os.replace``, atomic on one file system); on any error the temporary file is
+    removed and the final name is untouched. Remote URIs go to mmengine's writer unchanged.
+    """
+    checkpoint = to_safe_checkpoint(checkpoint)
+    if not _is_local(filename) or file_client_args is not None or backend_args is not None:
+        from mmengine.runner.checkpoint import save_checkpoint
+        return save_checkpoint(checkpoint, filename, file_client_args=file_client_args,
+                               backend_args=backend_args)
+    atomic_torch_save(checkpoint, filename)
+
+
+def atomic_torch_save(obj: Any, filename: str) -> None:
+    """``torch.save(obj, filename)`` through a temporary file and a rename."""
+    folder = osp.dirname(osp.abspath(filename))
+    os.makedirs(folder, exist_ok=True)
+    tmp = osp.join(folder, f'.{osp.basename(filename)}.tmp-{os.getpid()}')
+    try:
+        with open(tmp, 'wb') as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, filename)
+    except BaseException:
+        if osp.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+# -- integrity and resume -------------------------------------------------------------------------
+def checkpoint_problem(path: str) -> Optional[str]:
+    """Why ``path`` is not a readable torch checkpoint (cheap: the zip directory), or None."""
+    if not osp.isfile(path):
+        return 'no such file'
+    size = osp.getsize(path)
+    if size == 0:
+        return 'the file is empty (0 bytes)'
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+    except (zipfile.BadZipFile, OSError) as exc:
+        return (f'truncated or not a torch file ({size} bytes; {exc}); it was probably cut off '
+                'while being written')
+    if not any(n.endswith('data.pkl') for n in names):
+        return 'a zip file without data.pkl (not a torch checkpoint)'
+    return None
+
+
+_STEP_RE = re.compile(r'(?:epoch|iter)_(\d+)\.pth$')
+
+
+def find_resumable_checkpoint(work_dir: str, log: Callable[[str], None] = print) -> Optional[str]:
+    """The checkpoint ``--resume auto`` continues from, or None when there is none at all.
+
+    mmengine's ``last_checkpoint`` pointer first; when it is missing or names a broken file, the
+    newest readable ``epoch_*.pth`` / ``iter_*.pth`` (said through ``log``).
+
+    Raises:
+        CheckpointReadError: the folder has checkpoints but none is readable (each named with
+            its problem), instead of silently starting a new run.
+    """
+    if not osp.isdir(work_dir):
+        return None
+    from mmengine.runner import find_latest_checkpoint
+    pointer = osp.join(work_dir, 'last_checkpoint')
+    latest = find_latest_checkpoint(work_dir) if osp.isfile(pointer) else None
+    broken = []
+    if latest:
+        problem = checkpoint_problem(latest)
+        if problem is None:
+            return latest
+        broken.append((latest, problem))
+    found = [p for p in glob.glob(osp.join(work_dir, '*.pth')) if _STEP_RE.search(p)]
+    found.sort(key=lambda p: (int(_STEP_RE.search(p).group(1)), osp.getmtime(p)), reverse=True)
+    for path in found:
+        if latest and osp.abspath(path) == osp.abspath(latest):
+            continue
+        problem = checkpoint_problem(path)
+        if problem is None:
+            if broken:
+                log(f'--resume: {broken[0][0]} (named by last_checkpoint) cannot be read: '
+                    f'{broken[0][1]}; resuming from {path} instead')
+            elif latest is None:
+                log(f'--resume: no last_checkpoint in {work_dir}; resuming from {path}, the '
+                    'newest readable checkpoint')
+            return path
+        broken.append((path, problem))
+    if broken:
+        listing = '\n'.join(f'  {p}: {why}' for p, why in broken)
+        raise CheckpointReadError(
+            f'--resume: {work_dir} has checkpoints but none can be read:\n{listing}\nRemove them '
+            'to start a new run, or pass --resume PATH of a good checkpoint.')
+    return None
+
+
+# -- does a state dict fit the model --------------------------------------------------------------
+def check_state_dict_coverage(model: torch.nn.Module, state_dict: dict, filename: str = '',
+                              tolerated_prefixes: Sequence[str] = (),
+                              log: Optional[Callable[[str], None]] = None) -> None:
+    """Refuse a state dict that does not cover ``model``.
+
+    Tolerated (logged only): missing or unexpected keys under ``tolerated_prefixes`` (for TGRIP
+    the training-only parts: semantic head, loss modules, learned loss weights, so stage 1 ->
+    stage 2 initialisation and testing without the semantic head work), and a ``module.``
+    prefix. Anything else missing or unexpected, and any shape mismatch, raises
+    :class:`CheckpointMismatchError` with the counts and the first keys of each kind.
+    """
+    if not isinstance(state_dict, dict):
+        raise CheckpointMismatchError(f'checkpoint "{filename}" holds no state dict '
+                                      f'({type(state_dict).__name__})')
+    state = {(k[len('module.'):] if k.startswith('module.') else k): v
+             for k, v in state_dict.items()}
+    own = model.state_dict()
+    prefixes = tuple(tolerated_prefixes)
+    missing = [k for k in own if k not in state]
+    unexpected = [k for k in state if k not in own]
+    shapes = [f'{k}: checkpoint {tuple(state[k].shape)} vs model {tuple(own[k].shape)}'
+              for k in own if k in state and hasattr(state[k], 'shape')
+              and tuple(state[k].shape) != tuple(own[k].shape)]
+
+    def split(keys):
+        bad = [k for k in keys if not (prefixes and k.startswith(prefixes))]
+        return bad, len(keys) - len(bad)
+
+    bad_missing, ok_missing = split(missing)
+    bad_unexpected, ok_unexpected = split(unexpected)
+    if log is not None and (missing or unexpected):
+        log(f'checkpoint "{filename}": {len(missing)} missing keys ({ok_missing} tolerated, '
+            f'under {prefixes}), {len(unexpected)} unexpected ({ok_unexpected} tolerated); '
+            f'missing e.g. {missing[:5]}, unexpected e.g. {unexpected[:5]}')
+    if bad_missing or bad_unexpected or shapes:
+        covered = len(own) - len(missing)
+        raise CheckpointMismatchError(
+            f'checkpoint "{filename}" does not fit the model: it covers {covered} of the model\'s '
+            f'{len(own)} tensors; {len(bad_missing)} missing (e.g. {bad_missing[:8]}), '
+            f'{len(bad_unexpected)} unexpected (e.g. {bad_unexpected[:8]}), {len(shapes)} of '
+            f'another shape (e.g. {shapes[:4]}). Tolerated are only keys under {prefixes}. Is '
+            'it a checkpoint of this model and config?')
+
+
+# -- mmengine integration -------------------------------------------------------------------------
+_PATCHED = False
 
 
 def patch_checkpoint_loading() -> None:
-    """Make mmengine load local checkpoints with ``weights_only=False`` (idempotent)."""
+    """Route mmengine's local checkpoint loads through :func:`load_local_checkpoint` and the
+    runner's saves through :func:`atomic_save_checkpoint` (idempotent)."""
     global _PATCHED
     if _PATCHED:
         return
+    import mmengine.runner.runner as runner_module
+    from mmengine.runner.checkpoint import CheckpointLoader
     CheckpointLoader.register_scheme(prefixes='', loader=load_local_checkpoint, force=True)
+    # Runner.save_checkpoint calls the name imported into its module.
+    runner_module.save_checkpoint = atomic_save_checkpoint
     _PATCHED = True

@@ -5,17 +5,17 @@ mmengine's ``load_from`` takes one path and cannot glob ``best_bev_vpq_epoch_*.p
 config ends with this hook, which writes ``<work_dir>/stage1.pth`` when training finishes, and a
 stage-2 config sets ``load_from = 'work_dirs/<stage-1 config>/stage1.pth'``.
 """
-import os
 import os.path as osp
 from typing import Optional
 
-import torch
 from mmengine.dist import master_only
 from mmengine.hooks import Hook
 from mmengine.model import is_model_wrapper
 
 from tgrip.registry import HOOKS
-from tgrip.utils import load_local_checkpoint
+from tgrip.utils.checkpoint import atomic_torch_save, load_local_checkpoint
+
+from .checkpoint_guard_hook import IDENTITY_KEY, checkpoint_identity
 
 __all__ = ['StageCheckpointHook']
 
@@ -73,10 +73,10 @@ class StageCheckpointHook(Hook):
                  for k, v in state.items()}
         kept = {k: v for k, v in state.items() if not k.startswith(TRAINING_ONLY_PREFIXES)}
         out = osp.join(runner.work_dir, self.filename)
-        tmp = f'{out}.tmp-{os.getpid()}'
-        torch.save(dict(meta=dict(stage_source=origin, epoch=runner.epoch, iter=runner.iter,
-                                  experiment_name=runner.experiment_name),
-                        state_dict=kept), tmp)
-        os.replace(tmp, out)
+        # the grid (and teacher) recorded as in every checkpoint, checked by the next stage
+        meta = dict(stage_source=origin, epoch=runner.epoch, iter=runner.iter,
+                    experiment_name=runner.experiment_name)
+        meta[IDENTITY_KEY] = checkpoint_identity(runner.model, runner.cfg)
+        atomic_torch_save(dict(meta=meta, state_dict=kept), out)
         runner.logger.info(f'StageCheckpointHook: wrote {out} from {origin} ({len(kept)} '
                            f'tensors; left out {len(state) - len(kept)} training-only ones)')

@@ -1,0 +1,115 @@
+"""The tools refuse checkpoints that could run code or do not fit the model, grid or teacher.
+
+tools/test.py and tools/train.py (``--resume``, ``load_from``) are called in-process (their
+``main(argv)``) on the tiny TGRIP config and the conftest dataroot, or on the toy config.
+"""
+import os.path as osp
+
+import pytest
+import torch
+
+from conftest import REPO_ROOT
+from fixtures.checkpoints import malicious_checkpoint
+from fixtures.tools import load_tool
+from tgrip.utils.checkpoint import CheckpointMismatchError, UnsafeCheckpointError
+
+TINY = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
+TINY_STAGE2 = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_stage2.py')
+TOY = osp.join(REPO_ROOT, 'tests', 'fixtures', 'toy_train.py')
+LOADERS = ('train_dataloader', 'val_dataloader', 'test_dataloader')
+
+
+def data_options(root):
+    return [f'{loader}.dataset.data_root={root}' for loader in LOADERS]
+
+
+def grid_options(half, cell):
+    """Another extent with the same number of cells (same tensor shapes) as the tiny config."""
+    grid = f'({-half},{half},{cell})'
+    opts = [f'model.bev_grid.xbound={grid}', f'model.bev_grid.ybound={grid}']
+    return opts + [f'{loader}.dataset.bev_grid.{axis}={grid}' for loader in LOADERS
+                   for axis in ('xbound', 'ybound')]
+
+
+def save_model_checkpoint(config, path, options):
+    """A checkpoint of the config's freshly built model, as the guard hook records it."""
+    from mmengine.config import DictAction  # noqa: F401  (the tools' parser)
+    from mmengine.registry import init_default_scope
+
+    from tgrip.engine.hooks.checkpoint_guard_hook import checkpoint_identity
+    from tgrip.registry import MODELS
+    from tgrip.utils import load_config, register_all_modules
+    args = load_tool('test').parse_args([config, config, '--cfg-options', *options])
+    register_all_modules(init_default_scope=False)
+    cfg = load_config(config, args.cfg_options)
+    init_default_scope('tgrip')
+    model = MODELS.build(cfg.model)
+    torch.save(dict(meta=dict(tgrip=checkpoint_identity(model, cfg)),
+                    state_dict=model.state_dict()), str(path))
+    return model
+
+
+def run_test_tool(config, ckpt, work_dir, options):
+    return load_tool('test').main([config, str(ckpt), '--work-dir', str(work_dir),
+                                   '--cfg-options', *options])
+
+
+def test_malicious_checkpoint_refused_by_every_entry_point(tmp_path, demo_dataroot):
+    marker = tmp_path / 'code_ran'
+    evil = malicious_checkpoint(tmp_path / 'evil.pth', marker)
+    with pytest.raises(UnsafeCheckpointError, match='evil.pth'):
+        run_test_tool(TINY, evil, tmp_path / 'test', data_options(demo_dataroot))
+    train = load_tool('train')
+    with pytest.raises(UnsafeCheckpointError, match='evil.pth'):
+        train.main([TOY, '--work-dir', str(tmp_path / 'resume'), '--resume', evil])
+    with pytest.raises(UnsafeCheckpointError, match='evil.pth'):
+        train.main([TOY, '--work-dir', str(tmp_path / 'load'), '--cfg-options',
+                    f'load_from={evil}'])
+    assert not marker.exists()
+
+
+def test_wrong_weights_are_refused_and_right_ones_evaluated(tmp_path, demo_dataroot):
+    opts = data_options(demo_dataroot)
+    good = tmp_path / 'good.pth'
+    model = save_model_checkpoint(TINY, good, opts)
+    metrics = run_test_tool(TINY, good, tmp_path / 'ok', opts)
+    assert 'bev/vpq' in metrics
+
+    foreign = tmp_path / 'torchvision.pth'  # another network's weights, as a bare state dict
+    torch.save({'conv1.weight': torch.zeros(64, 3, 7, 7), 'fc.weight': torch.zeros(1000, 512)},
+               str(foreign))
+    empty = tmp_path / 'empty.pth'
+    torch.save(dict(state_dict={}), str(empty))
+    n = len(model.state_dict())
+    for path in (foreign, empty):
+        with pytest.raises(CheckpointMismatchError) as err:
+            run_test_tool(TINY, path, tmp_path / 'bad', opts)
+        assert str(path) in str(err.value) and f'covers 0 of the model\'s {n}' in str(err.value)
+
+    # a stage-1 checkpoint (no semantic head) initialises stage 2 and tests a stage-2 config
+    # (head absent: tolerated); the grid is the same
+    stage2_opts = opts + grid_options(20.0, 1.0) + [
+        f'semantic_cache.root={tmp_path / "no_cache"}']
+    metrics = run_test_tool(TINY_STAGE2, good, tmp_path / 'ok2', stage2_opts)
+    assert 'bev/vpq' in metrics
+
+
+def test_grid_and_teacher_recorded_and_checked(tmp_path, demo_dataroot):
+    opts = data_options(demo_dataroot)
+    ckpt = tmp_path / 'grid20.pth'
+    save_model_checkpoint(TINY, ckpt, opts)  # +-20 m, 1 m cells (40 x 40)
+    with pytest.raises(CheckpointMismatchError) as err:  # +-40 m, 2 m cells: same shapes
+        run_test_tool(TINY, ckpt, tmp_path / 'g', opts + grid_options(40.0, 2.0))
+    msg = str(err.value)
+    assert 'grid20.pth' in msg and '-20.0, 20.0, 1.0' in msg and '-40.0, 40.0, 2.0' in msg
+
+    stage2_opts = opts + grid_options(20.0, 1.0) + [
+        f'semantic_cache.root={tmp_path / "no_cache"}']
+    ckpt2 = tmp_path / 'teacher0.pth'
+    save_model_checkpoint(TINY_STAGE2, ckpt2, stage2_opts)
+    with pytest.raises(CheckpointMismatchError) as err:
+        run_test_tool(TINY_STAGE2, ckpt2, tmp_path / 't',
+                      stage2_opts + ['semantic_teacher.init_seed=1'])
+    msg = str(err.value)
+    assert 'teacher0.pth' in msg and 'semantic teacher' in msg
+    assert msg.count('tgrip-tiny-random') >= 2  # both identities named
