@@ -16,12 +16,15 @@ from mmengine.config import Config, DictAction  # noqa: E402
 from mmengine.registry import RUNNERS  # noqa: E402
 from mmengine.runner import Runner  # noqa: E402
 
+from tgrip.engine import add_checkpoint_guard  # noqa: E402
+
 from tgrip.utils import (load_config, patch_checkpoint_loading,  # noqa: E402
                          register_all_modules, setup_cpu_distributed, teardown_distributed)
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='Test (and evaluate) a TGRIP model')
+    parser = argparse.ArgumentParser(description='Test (and evaluate) a TGRIP model',
+                                     allow_abbrev=False)
     parser.add_argument('config', help='test config file path')
     parser.add_argument('checkpoint', help='checkpoint file')
     parser.add_argument('--work-dir', help='the dir to save the evaluation results '
@@ -51,6 +54,7 @@ def build_cfg(args) -> Config:
     elif cfg.get('work_dir', None) is None:
         cfg.work_dir = osp.join('./work_dirs', osp.splitext(osp.basename(args.config))[0])
     cfg.load_from = args.checkpoint
+    add_checkpoint_guard(cfg)  # refuses weights that do not fit the model, grid or teacher
     if args.show_dir:
         vis_hook = cfg.get('default_hooks', {}).get('visualization', None)
         if not vis_hook:  # absent, or switched off with None

@@ -14,14 +14,16 @@ if REPO_ROOT not in sys.path:
 
 from mmengine.config import Config, DictAction  # noqa: E402
 from mmengine.registry import RUNNERS  # noqa: E402
-from mmengine.runner import Runner, find_latest_checkpoint  # noqa: E402
+from mmengine.runner import Runner  # noqa: E402
 
+from tgrip.engine import add_checkpoint_guard  # noqa: E402
 from tgrip.utils import (load_config, patch_checkpoint_loading,  # noqa: E402
                          register_all_modules, setup_cpu_distributed, teardown_distributed)
+from tgrip.utils.checkpoint import find_resumable_checkpoint  # noqa: E402
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='Train a TGRIP model')
+    parser = argparse.ArgumentParser(description='Train a TGRIP model', allow_abbrev=False)
     parser.add_argument('config', help='train config file path')
     parser.add_argument('--work-dir', help='the dir to save logs and models '
                         '(default: work_dirs/<config stem>)')
@@ -69,7 +71,8 @@ def build_cfg(args) -> Config:
             cfg.optim_wrapper.loss_scale = 'dynamic'
 
     if args.resume == 'auto':
-        latest = find_latest_checkpoint(cfg.work_dir) if osp.isdir(cfg.work_dir) else None
+        # the newest readable checkpoint; an error when there are only broken ones
+        latest = find_resumable_checkpoint(cfg.work_dir)
         if latest is not None:
             cfg.resume = True
             cfg.load_from = latest
@@ -85,6 +88,7 @@ def build_cfg(args) -> Config:
         cfg.resume = True
         cfg.load_from = args.resume
     check_load_from(cfg)
+    add_checkpoint_guard(cfg)  # grid / teacher recorded; coverage checked on load
     return cfg
 
 
