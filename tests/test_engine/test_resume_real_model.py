@@ -15,6 +15,7 @@ import sys
 import torch
 
 from conftest import REPO_ROOT
+from tgrip.utils.checkpoint import safe_torch_load
 
 CONFIG = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
 KILLED = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train_interrupted.py')
@@ -36,7 +37,12 @@ def train(config, work_dir, root, *extra, expect_ok=True):
 
 
 def state(path):
-    return torch.load(path, map_location='cpu', weights_only=False)['state_dict']
+    # the weights-only loader of the tools: every real checkpoint (epoch, best, stage1, resumed)
+    # must load through it
+    return safe_torch_load(path, map_location='cpu')['state_dict']
+
+
+TINY_GRID = dict(xbound=[-20.0, 20.0, 1.0], ybound=[-20.0, 20.0, 1.0], zbound=[-10.0, 10.0, 20.0])
 
 
 def test_resumed_real_model_equals_uninterrupted(demo_dataroot, tmp_path):
@@ -44,7 +50,8 @@ def test_resumed_real_model_equals_uninterrupted(demo_dataroot, tmp_path):
     log = train(KILLED, killed, demo_dataroot, expect_ok=False)
     assert 'simulated interruption after 1 epochs' in log
     assert osp.isfile(killed / 'epoch_1.pth') and not osp.isfile(killed / 'epoch_2.pth')
-    ckpt = torch.load(killed / 'epoch_1.pth', map_location='cpu', weights_only=False)
+    ckpt = safe_torch_load(killed / 'epoch_1.pth', map_location='cpu')
+    assert ckpt['meta']['tgrip'] == dict(bev_grid=TINY_GRID, teacher=None, embed_dim=None)
     assert len(ckpt['rng_states']) == 1 and {'torch', 'numpy', 'python'} <= set(
         ckpt['rng_states'][0])
 
@@ -74,3 +81,5 @@ def test_resumed_real_model_equals_uninterrupted(demo_dataroot, tmp_path):
     for key in published:
         assert torch.equal(published[key], source[key]), key
     assert osp.isfile(killed / 'stage1.pth')
+    for path in (killed / 'stage1.pth', killed / 'epoch_2.pth', best):
+        assert safe_torch_load(path)['meta']['tgrip']['bev_grid'] == TINY_GRID, path
