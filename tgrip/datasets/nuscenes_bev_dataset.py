@@ -5,6 +5,13 @@ An item is a window of consecutive key frames of one scene: ``input_frames`` (de
 "present" sample. Windows slide with stride 1 and never cross a scene; scenes shorter than the
 window are skipped (and counted once in the log). The transforms build images and targets from
 the per-frame infos that an item carries.
+
+Checked when the infos are read (a clear error naming the file and sample instead of a bare
+``linalg`` error deep in the encoder, or training on nonsense): every ego pose, ``cam2ego`` and
+``lidar2ego`` must be a finite rigid transform, every ``cam2img`` a finite intrinsic matrix with
+positive focal lengths; at least one window must fit; and a pipeline step with a
+``check_coverage(sample_tokens, source)`` method (the semantic-GT transform) is shown the
+present samples, so a cache built for other infos is refused before training.
 """
 import copy
 import os.path as osp
@@ -75,13 +82,25 @@ class NuScenesBEVDataset(BaseDataset):
             raise FileNotFoundError(
                 f'info file "{self.ann_file}" does not exist; create it with '
                 f'`python tools/create_data.py --data-root {self.data_root or "<root>"}`')
-        import mmengine
-        infos = mmengine.load(self.ann_file)
+        from tgrip.utils.safe_pickle import UnsafePickleError, safe_pickle_load
+        try:
+            infos = safe_pickle_load(self.ann_file)  # numpy globals only: cannot run code
+        except UnsafePickleError:
+            raise
+        except (EOFError, pickle.UnpicklingError, ValueError, TypeError, AttributeError,
+                ImportError, IndexError) as exc:
+            raise ValueError(
+                f'info file "{self.ann_file}" cannot be read ({type(exc).__name__}: {exc}): it '
+                'is truncated or not a TGRIP info file; recreate it with '
+                '`python tools/create_data.py`') from None
         if not isinstance(infos, dict) or 'data_list' not in infos:
             raise ValueError(f'"{self.ann_file}" is not a TGRIP info file (no data_list)')
         self._metainfo.update({k: v for k, v in infos.get('metainfo', {}).items()
                                if k not in ('categories', 'cam_order')})
         samples = infos['data_list']
+        if not samples:
+            raise ValueError(f'info file "{self.ann_file}" holds no samples')
+        check_calibration(samples, self.ann_file)
 
         lo = min(self.input_frames + self.output_frames)
         hi = max(self.input_frames + self.output_frames)
@@ -103,13 +122,34 @@ class NuScenesBEVDataset(BaseDataset):
                     input_idx=[present + t for t in self.input_frames],
                     output_idx=[present + t for t in self.output_frames]))
             scene_start = end
+        if not windows:
+            longest = max(len(r) for r in _scene_runs(samples))
+            raise ValueError(
+                f'"{self.ann_file}": no window left. A window needs {hi - lo + 1} consecutive '
+                f'samples of one scene (input_frames {self.input_frames}, output_frames '
+                f'{self.output_frames}), and all {len(skipped)} scene(s) are shorter (the longest '
+                f'has {longest} samples)')
         if skipped:
             print_log(f'{len(skipped)} scene(s) shorter than the {hi - lo + 1}-frame window '
                       f'skipped: {", ".join(skipped)}', logger='current')
         self.num_skipped_scenes = len(skipped)
+        self._check_pipeline_coverage(samples, windows)
         # Per-sample infos are pickled once, so workers share them without copy-on-read growth.
         self._samples = [pickle.dumps(s, protocol=pickle.HIGHEST_PROTOCOL) for s in samples]
         return windows
+
+    def _check_pipeline_coverage(self, samples: List[dict], windows: List[dict]) -> None:
+        """Show the pipeline steps that look up per-sample data the present samples that have
+        vehicles (``check_coverage``: the semantic-GT transform's cache check)."""
+        steps = [t for t in getattr(getattr(self, 'pipeline', None), 'transforms', [])
+                 if callable(getattr(t, 'check_coverage', None))]
+        if not steps:
+            return
+        vehicles = set(VEHICLE_CATEGORIES)
+        tokens = [w['token'] for w in windows
+                  if any(a.get('category') in vehicles for a in samples[w['present']]['anns'])]
+        for step in steps:
+            step.check_coverage(tokens, source=self.ann_file)
 
     def _sample(self, idx: int) -> dict:
         info = pickle.loads(self._samples[idx])
@@ -135,3 +175,77 @@ class NuScenesBEVDataset(BaseDataset):
         present = item['input_infos'][self.input_frames.index(0)]
         item['present_ego2global'] = np.asarray(present['ego2global'], dtype=np.float64)
         return item
+
+
+def _scene_runs(samples: List[dict]) -> List[range]:
+    runs, start = [], 0
+    for end in range(1, len(samples) + 1):
+        if end == len(samples) or samples[end]['scene_token'] != samples[start]['scene_token']:
+            runs.append(range(start, end))
+            start = end
+    return runs
+
+
+def _calibration_problem(kind: str, mats: np.ndarray) -> np.ndarray:
+    """Per matrix, '' or why it is not a valid ``kind`` ('rigid' (N, 4, 4) | 'intrinsic')."""
+    why = np.full(len(mats), '', dtype=object)
+    finite = np.isfinite(mats).all(axis=(1, 2))
+    why[~finite] = 'not finite'
+    safe = np.where(finite[:, None, None], mats, 0.0)
+    if kind == 'rigid':
+        det = np.linalg.det(safe[:, :3, :3])
+        bottom = np.abs(safe[:, 3] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
+        bad = finite & ((np.abs(det - 1.0) > 1e-2) | (bottom > 1e-6))
+        for i in np.flatnonzero(bad):
+            why[i] = (f'not a rigid transform (det of the rotation {det[i]:.4g}, bottom row '
+                      f'{safe[i, 3].tolist()})')
+    else:
+        k = safe[:, :3, :3]
+        bad = finite & ((k[:, 0, 0] <= 0) | (k[:, 1, 1] <= 0) | (np.abs(np.linalg.det(k)) < 1e-9))
+        for i in np.flatnonzero(bad):
+            why[i] = f'singular or without positive focal lengths (fx {k[i, 0, 0]:.4g}, fy ' \
+                     f'{k[i, 1, 1]:.4g})'
+    return why
+
+
+def check_calibration(samples: List[dict], ann_file: str) -> None:
+    """Raise ValueError (file, sample token, camera, key) for the first invalid calibration or
+    pose of the infos: ``ego2global`` / ``lidar2ego`` / per camera ``ego2global`` and ``cam2ego``
+    finite and rigid, per camera ``cam2img`` finite with positive focal lengths (each where
+    present; absent keys are the loaders' concern). Vectorised: one array per key and camera
+    (34k samples x 6 cameras in well under a second)."""
+    groups = [(None, key, 'rigid') for key in ('ego2global', 'lidar2ego')]
+    cams = sorted({cam for sample in samples for cam in sample.get('cams', {})})
+    groups += [(cam, key, kind) for cam in cams for key, kind in
+               (('cam2ego', 'rigid'), ('ego2global', 'rigid'), ('cam2img', 'intrinsic'))]
+    for cam, key, kind in groups:
+        if cam is None:
+            pairs = [(s.get('token'), s[key]) for s in samples if s.get(key) is not None]
+        else:
+            pairs = [(s.get('token'), s['cams'][cam][key]) for s in samples
+                     if s.get('cams', {}).get(cam, {}).get(key) is not None]
+        if not pairs:
+            continue
+        where = f'camera {cam} {key}' if cam else key
+        need = ((4, 4), ) if kind == 'rigid' else ((3, 3), (4, 4))
+        try:
+            mats = np.asarray([m for _, m in pairs], dtype=np.float64)
+            ok_shape = mats.ndim == 3 and mats.shape[1:] in need
+        except (ValueError, TypeError):
+            ok_shape = False
+        if not ok_shape:
+            for token, mat in pairs:
+                shape = np.shape(mat)
+                if shape not in need:
+                    raise ValueError(f'info file "{ann_file}": sample {token}: {where} has shape '
+                                     f'{shape}, expected {" or ".join(map(str, need))}')
+        if kind == 'intrinsic':
+            mats = mats[:, :3, :3]
+        why = _calibration_problem(kind, mats)
+        bad = np.flatnonzero(why != '')
+        if len(bad):
+            token = pairs[bad[0]][0]
+            raise ValueError(
+                f'info file "{ann_file}": sample {token}: {where} is {why[bad[0]]}:\n'
+                f'{mats[bad[0]].tolist()}\n({len(bad)} invalid in all). Fix the calibration / '
+                'ego poses and recreate the infos.')
