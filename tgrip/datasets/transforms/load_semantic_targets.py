@@ -5,10 +5,11 @@ embedding on its BEV cells, 0 elsewhere. The dense (C, H, W) map is never built 
 200 fp32 is 80 MB per sample); instead an index map into a small per-sample table is emitted and
 the loss gathers on the device.
 """
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 from mmcv.transforms import BaseTransform
+from mmengine.logging import print_log
 
 from tgrip.registry import TRANSFORMS
 
@@ -46,7 +47,12 @@ class LoadSemanticTargets(BaseTransform):
     Start-up check (in the constructor, i.e. when the dataset is built, before training): the
     store of ``teacher`` under ``cache_root`` must exist and carry that teacher's identity and
     embedding width, and ``embed_dim`` (the semantic head's width, when given) must equal it;
-    otherwise :class:`~tgrip.teachers.TeacherMismatchError` names both.
+    otherwise :class:`~tgrip.teachers.TeacherMismatchError` names both. Coverage check (when
+    the dataset has read its infos, :meth:`check_coverage`): of the present samples that have
+    vehicles, more than ``max_unknown_fraction`` unknown to the cache (a cache built for other
+    infos, e.g. only ``--splits val`` when training on train) is an error; more than
+    ``warn_unknown_fraction`` a warning. (Vehicles the cache saw but gave no embedding, e.g.
+    low visibility, are not "unknown": their samples are in the cache.)
 
     Required keys:
 
@@ -70,6 +76,8 @@ class LoadSemanticTargets(BaseTransform):
         background (str): ``'zeros'`` | ``'text'``.
         missing (str): ``'ignore'`` | ``'background'``.
         embed_dim (int, optional): the semantic head's output width, checked against the cache.
+        max_unknown_fraction (float): see the coverage check. Default 0.5.
+        warn_unknown_fraction (float): see the coverage check. Default 0.05.
     """
 
     def __init__(self,
@@ -77,7 +85,9 @@ class LoadSemanticTargets(BaseTransform):
                  teacher: Optional[dict] = None,
                  background: str = 'zeros',
                  missing: str = 'ignore',
-                 embed_dim: Optional[int] = None):
+                 embed_dim: Optional[int] = None,
+                 max_unknown_fraction: float = 0.5,
+                 warn_unknown_fraction: float = 0.05):
         from tgrip.teachers import SemanticCache, SemanticCacheError
         if cache_root is None or teacher is None:
             unset = [k for k, v in (('cache_root', cache_root), ('teacher', teacher)) if v is None]
@@ -92,6 +102,12 @@ class LoadSemanticTargets(BaseTransform):
         if missing not in _MISSING:
             raise ValueError(f'LoadSemanticTargets: missing must be one of {_MISSING}, got '
                              f'{missing!r}')
+        if not 0.0 <= warn_unknown_fraction <= max_unknown_fraction <= 1.0:
+            raise ValueError('LoadSemanticTargets: need 0 <= warn_unknown_fraction <= '
+                             f'max_unknown_fraction <= 1, got {warn_unknown_fraction}, '
+                             f'{max_unknown_fraction}')
+        self.max_unknown_fraction = float(max_unknown_fraction)
+        self.warn_unknown_fraction = float(warn_unknown_fraction)
         self.cache_root = cache_root
         self.teacher = dict(teacher)
         self.background = background
@@ -105,6 +121,35 @@ class LoadSemanticTargets(BaseTransform):
             except SemanticCacheError as exc:
                 raise ValueError(f"LoadSemanticTargets: background='text' needs the background "
                                  f'text embedding in the cache: {exc}') from exc
+
+    def check_coverage(self, sample_tokens: Sequence[str], source: str = '') -> float:
+        """Fraction of ``sample_tokens`` (present samples with vehicles, from ``source``) that
+        the cache does not hold; raises ValueError above ``max_unknown_fraction``, warns above
+        ``warn_unknown_fraction``."""
+        tokens = list(sample_tokens)
+        if not tokens:
+            return 0.0
+        unknown = [t for t in tokens if self.cache.sample_rows(t) is None]
+        fraction = len(unknown) / len(tokens)
+        msg = (f'semantic cache {self.cache.store_dir} holds no entry for {len(unknown)} of the '
+               f'{len(tokens)} samples with vehicles of {source or "the dataset"} '
+               f'({100 * fraction:.1f} %, e.g. {unknown[:3]}); built from '
+               f'{self._cache_sources()}')
+        if fraction > self.max_unknown_fraction:
+            raise ValueError(
+                f'{msg}. Their vehicles would get no semantic target (loss_semantic 0). Build '
+                'the cache for these infos: `python tools/create_semantic_gt.py CONFIG --splits '
+                'train val` (the same config), or set LoadSemanticTargets.max_unknown_fraction')
+        if fraction > self.warn_unknown_fraction:
+            print_log(f'LoadSemanticTargets: {msg}', logger='current', level=30)
+        return fraction
+
+    def _cache_sources(self) -> str:
+        infos = self.cache.manifest.get('infos') or self.cache.manifest.get('sources') or []
+        if isinstance(infos, dict):
+            infos = list(infos.values())
+        paths = [i.get('path', i) if isinstance(i, dict) else i for i in infos]
+        return ', '.join(map(str, paths)) or 'unrecorded infos'
 
     @staticmethod
     def _present_index(results: dict, n_frames: int) -> int:
