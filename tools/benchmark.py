@@ -473,7 +473,7 @@ def format_table(rows) -> str:
 
 def parse_args(argv=None):
     from mmengine.config import DictAction
-    parser = argparse.ArgumentParser(description='TGRIP benchmarks')
+    parser = argparse.ArgumentParser(description='TGRIP benchmarks', allow_abbrev=False)
     parser.add_argument('--data', metavar='CONFIG', help='benchmark the training pipeline')
     parser.add_argument('--teacher', metavar='CONFIG',
                         help='benchmark the semantic teacher of this config')

@@ -23,7 +23,8 @@ from tgrip.utils.config_loading import load_config  # noqa: E402
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='Write pictures of dataset windows')
+    parser = argparse.ArgumentParser(description='Write pictures of dataset windows',
+                                     allow_abbrev=False)
     parser.add_argument('config')
     parser.add_argument('--out', required=True, help='output directory for the PNGs')
     parser.add_argument('--split', choices=['train', 'val'], default='train',

@@ -16,7 +16,8 @@ from tgrip.datasets.converters import create_nuscenes_infos  # noqa: E402
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='Create TGRIP info files from nuScenes')
+    parser = argparse.ArgumentParser(description='Create TGRIP info files from nuScenes',
+                                     allow_abbrev=False)
     parser.add_argument('--data-root', required=True, help='nuScenes data root')
     parser.add_argument('--version', default='v1.0-trainval',
                         choices=['v1.0-mini', 'v1.0-trainval'])

@@ -45,7 +45,8 @@ DEFAULTS = dict(crop_mode='pad', min_visibility=2, shard_size=64)
 # ----------------------------------------------------------------------------- arguments
 def parse_args(argv=None):
     from mmengine.config import DictAction
-    parser = argparse.ArgumentParser(description='Build the semantic teacher embedding cache')
+    parser = argparse.ArgumentParser(description='Build the semantic teacher embedding cache',
+                                     allow_abbrev=False)
     parser.add_argument('config', help='the training config (semantic_teacher, semantic_cache)')
     parser.add_argument('--splits', nargs='+', default=['train', 'val'],
                         choices=sorted(SPLIT_LOADERS), help='splits whose infos are encoded')

@@ -39,7 +39,8 @@ KEEP_META = ('dataset_meta', 'experiment_name', 'epoch', 'iter', 'seed', 'time',
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='Export a deployable TGRIP checkpoint')
+    parser = argparse.ArgumentParser(description='Export a deployable TGRIP checkpoint',
+                                     allow_abbrev=False)
     parser.add_argument('checkpoint', help='trained checkpoint (.pth written by the Runner)')
     parser.add_argument('--config', help='config of the trained model (default: the '
                         "checkpoint's meta.cfg)")

@@ -20,7 +20,7 @@ from tgrip.datasets.synthetic import (demo_args, generate_demo_dataroot,  # noqa
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0], allow_abbrev=False)
     p.add_argument('--out', default='data/demo', help='dataroot to create (default data/demo)')
     p.add_argument('--scenes', type=int, default=4,
                    help='number of scenes, 1-10; max(1, S // 4) go to mini_val (default 4)')
