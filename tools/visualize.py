@@ -26,7 +26,8 @@ from tgrip.utils.config_loading import load_config  # noqa: E402
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='Draw predictions of a TGRIP checkpoint')
+    parser = argparse.ArgumentParser(description='Draw predictions of a TGRIP checkpoint',
+                                     allow_abbrev=False)
     parser.add_argument('config')
     parser.add_argument('checkpoint', help='checkpoint file (or "none": random init)')
     parser.add_argument('--out-dir', required=True)
@@ -71,6 +72,7 @@ def main(argv=None):
 
     from tgrip.registry import DATASETS
     from tgrip.utils import register_all_modules
+    from tgrip.utils.path_safety import path_inside, safe_filename
     from tgrip.visualization import BEVInstanceVisualizer, write_gif
     from tgrip.visualization.semantic_query import (add_semantic_targets, present_cameras,
                                                     prompt_embeddings, semantic_features)
@@ -107,7 +109,9 @@ def main(argv=None):
         semantic = semantic_features(model, batch)
         meta = sample.metainfo
         scene = str(meta.get('scene_name') or meta.get('scene_token') or 'scene')
-        path = osp.join(args.out_dir, f'{scene}_{idx:05d}_{str(meta.get("token", ""))[:8]}.png')
+        # scene names and tokens come from the infos: plain names inside --out-dir only
+        name = safe_filename(f'{scene}_{idx:05d}_{str(meta.get("token", ""))[:8]}')
+        path = path_inside(args.out_dir, f'{name}.png')
         picture = vis.add_datasample(
             scene, present_cameras(batch['inputs']['imgs'][0], sample), sample, out_file=path,
             semantic=semantic[0] if semantic is not None else None, text_embeddings=text)
@@ -116,7 +120,8 @@ def main(argv=None):
         print(path)
     if not args.no_gif:
         for scene, frames in scenes.items():
-            path = write_gif(frames, osp.join(args.out_dir, f'{scene}.gif'))
+            path = write_gif(frames, path_inside(args.out_dir,
+                                                 f'{safe_filename(scene, "scene")}.gif'))
             written.append(path)
             print(path)
     return written

@@ -13,6 +13,7 @@ from mmengine.dist import is_main_process
 from mmengine.hooks import Hook
 
 from tgrip.registry import HOOKS
+from tgrip.utils.path_safety import path_inside, safe_filename
 
 __all__ = ['BEVVisualizationHook']
 
@@ -90,9 +91,10 @@ class BEVVisualizationHook(Hook):
             cams = present_cameras(imgs[i], sample) if imgs is not None else None
             meta = sample.metainfo
             idx = meta.get('sample_idx')
-            name = f'{prefix}_{idx:05d}_{str(meta.get("token", ""))[:8]}' \
-                if isinstance(idx, int) else f'{prefix}_{step:05d}_{i}'
-            out_file = osp.join(out_dir, f'{name}.png') if out_dir else None
+            # tokens and scene names come from the infos: plain names inside out_dir only
+            name = safe_filename(f'{prefix}_{idx:05d}_{str(meta.get("token", ""))[:8]}'
+                                 if isinstance(idx, int) else f'{prefix}_{step:05d}_{i}')
+            out_file = path_inside(out_dir, f'{name}.png') if out_dir else None
             picture = vis.add_datasample(name, cams, sample, show=self.show,
                                          wait_time=self.wait_time, out_file=out_file,
                                          step=step,
@@ -111,7 +113,7 @@ class BEVVisualizationHook(Hook):
     def _flush_gif(self, out_dir):
         if self._frames and out_dir:
             from tgrip.visualization import write_gif
-            path = osp.join(out_dir, f'{self._scene}.gif')
+            path = path_inside(out_dir, f'{safe_filename(self._scene, "scene")}.gif')
             write_gif(self._frames, path)
             self.written.append(path)
         self._frames = []

@@ -1,0 +1,103 @@
+"""The tools' command lines: no abbreviations, unknown --cfg-options keys refused, --resume auto
+over broken checkpoints, file names from the data kept inside the output folder."""
+import ast
+import glob
+import os
+import os.path as osp
+import pickle
+
+import pytest
+
+from conftest import REPO_ROOT
+from fixtures.tools import load_tool
+from tgrip.utils import load_config
+from tgrip.utils.checkpoint import CheckpointReadError
+from tgrip.utils.config_loading import UnknownConfigKeyError
+
+TOY = osp.join(REPO_ROOT, 'tests', 'fixtures', 'toy_train.py')
+TINY = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
+DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
+
+
+def test_no_abbreviated_options():
+    with pytest.raises(SystemExit):
+        load_tool('train').parse_args([TOY, '--resu'])  # not --resume
+    assert load_tool('train').parse_args([TOY, '--resume']).resume == 'auto'
+    with pytest.raises(SystemExit):
+        load_tool('test').parse_args([TINY, 'x.pth', '--show', 'pics'])  # not --show-dir
+    with pytest.raises(SystemExit):
+        load_tool('visualize').parse_args([TINY, 'none', '--out', 'pics'])  # not --out-dir
+
+
+def test_every_tool_parser_refuses_abbreviations():
+    """Each ArgumentParser(...) under tools/ passes allow_abbrev=False."""
+    for path in sorted(glob.glob(osp.join(REPO_ROOT, 'tools', '**', '*.py'), recursive=True)):
+        tree = ast.parse(open(path).read())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call) and getattr(node.func, 'attr', None) == \
+                    'ArgumentParser':
+                kw = {k.arg: k.value for k in node.keywords}
+                assert 'allow_abbrev' in kw and kw['allow_abbrev'].value is False, path
+
+
+@pytest.mark.parametrize('key,nearest', [
+    ('semantic_cahce.root', 'semantic_cache'),
+    ('semantic_cache.roott', 'semantic_cache.root'),
+    ('model.bakbone.out_indices', 'model.backbone'),
+    ('train_dataloader.dataset.pipline', 'train_dataloader.dataset.pipeline'),
+])
+def test_unknown_cfg_options_key_names_the_nearest(key, nearest):
+    with pytest.raises(UnknownConfigKeyError) as err:
+        load_config(DEMO_TGRIP, {key: 'x'})
+    assert f'"{key}"' in str(err.value) and f'did you mean "{nearest}"' in str(err.value)
+
+
+def test_valid_cfg_options_are_merged():
+    cfg = load_config(DEMO_TGRIP, {
+        'semantic_cache.root': 'elsewhere',  # existing key
+        'train_dataloader.dataset.indices': [0],  # new argument of a registered component
+        'train_pipeline.0.decode_scale': 0.25,  # list item by index
+        'work_dir': 'w',  # a Runner argument the config does not set
+        'default_hooks.visualization.semantic': True,
+    })
+    assert cfg.semantic_cache.root == 'elsewhere' and cfg.work_dir == 'w'
+    assert cfg.train_dataloader.dataset.indices == [0]
+    with pytest.raises(UnknownConfigKeyError, match='list of'):
+        load_config(DEMO_TGRIP, {'train_pipeline.40.type': 'X'})
+    with pytest.raises(UnknownConfigKeyError):  # through the tools too
+        load_tool('train').build_cfg(load_tool('train').parse_args(
+            [TOY, '--cfg-options', 'optim_wraper.optimizer.lr=1']))
+
+
+def test_resume_auto_with_only_broken_checkpoints_says_so(tmp_path):
+    work = tmp_path / 'work'
+    work.mkdir()
+    (work / 'iter_2.pth').write_bytes(b'PK\x03\x04' + b'\0' * 100)  # cut off while written
+    train = load_tool('train')
+    with pytest.raises(CheckpointReadError) as err:
+        train.build_cfg(train.parse_args([TOY, '--work-dir', str(work), '--resume']))
+    assert 'iter_2.pth' in str(err.value) and 'none can be read' in str(err.value)
+
+
+def test_visualize_keeps_data_named_files_inside_out_dir(tmp_path, demo_dataroot):
+    """A scene called ../../x and a token with slashes write inside --out-dir only."""
+    with open(osp.join(demo_dataroot, 'tgrip_infos_val.pkl'), 'rb') as f:
+        infos = pickle.load(f)
+    for sample in infos['data_list']:
+        sample['scene_name'] = '../../x'
+        sample['token'] = '../' + sample['token']
+    ann = tmp_path / 'infos_evil.pkl'
+    with open(ann, 'wb') as f:
+        pickle.dump(infos, f)
+    out = tmp_path / 'a' / 'b' / 'pics'
+    written = load_tool('visualize').main(
+        [TINY, 'none', '--out-dir', str(out), '--indices', '0', '--cfg-options',
+         f'test_dataloader.dataset.data_root={demo_dataroot}',
+         f'test_dataloader.dataset.ann_file={ann}'])
+    assert len(written) == 2  # one PNG, one GIF
+    for path in written:
+        real = osp.realpath(path)
+        assert osp.dirname(real) == osp.realpath(out), path
+        assert os.path.isfile(real)
+    assert sorted(os.listdir(tmp_path)) == ['a', 'infos_evil.pkl']
+    assert sorted(os.listdir(tmp_path / 'a')) == ['b']
