@@ -3,6 +3,7 @@
 tools/test.py and tools/train.py (``--resume``, ``load_from``) are called in-process (their
 ``main(argv)``) on the tiny TGRIP config and the conftest dataroot, or on the toy config.
 """
+import os
 import os.path as osp
 
 import pytest
@@ -113,3 +114,58 @@ def test_grid_and_teacher_recorded_and_checked(tmp_path, demo_dataroot):
     msg = str(err.value)
     assert 'teacher0.pth' in msg and 'semantic teacher' in msg
     assert msg.count('tgrip-tiny-random') >= 2  # both identities named
+
+
+class _GridModel(torch.nn.Module):
+    """A model with a BEV grid and a (training-only) semantic head."""
+
+    def __init__(self, grid):
+        super().__init__()
+        self.bev_grid = grid
+        self.encoder = torch.nn.Linear(2, 2)
+        self.semantic_head = torch.nn.Linear(2, 3)
+
+
+class _Runner:
+    def __init__(self, model, load_from, resume):
+        from mmengine.config import Config
+        from mmengine.logging import MMLogger
+        self.model, self._load_from, self._resume = model, load_from, resume
+        self.cfg = Config(dict())
+        self.logger = MMLogger.get_instance('checkpoint_guard_test')
+
+
+def test_guard_hook_on_load_from_and_resume():
+    """load_from tolerates a missing semantic head (stage 1 -> stage 2); --resume does not; both
+    refuse another grid, naming both."""
+    from tgrip.engine.hooks.checkpoint_guard_hook import CheckpointGuardHook
+    grid = dict(xbound=(-20.0, 20.0, 1.0), ybound=(-20.0, 20.0, 1.0), zbound=(-10.0, 10.0, 20.0))
+    model = _GridModel(grid)
+    hook = CheckpointGuardHook()
+    saved = dict(meta={}, state_dict={k: v for k, v in model.state_dict().items()
+                                      if not k.startswith('semantic_head.')})
+    hook.before_save_checkpoint(_Runner(model, None, False), saved)
+    assert saved['meta']['tgrip']['bev_grid'] == {k: list(v) for k, v in grid.items()}
+    hook.after_load_checkpoint(_Runner(model, 'stage1.pth', False), saved)
+    with pytest.raises(CheckpointMismatchError, match='semantic_head.weight'):
+        hook.after_load_checkpoint(_Runner(model, 'epoch_3.pth', True), saved)
+    other = _GridModel(dict(grid, xbound=(-40.0, 40.0, 2.0), ybound=(-40.0, 40.0, 2.0)))
+    for resume in (False, True):
+        with pytest.raises(CheckpointMismatchError, match=r'stage1.pth.*-20.0, 20.0, 1.0.*'
+                                                          r'-40.0, 40.0, 2.0'):
+            hook.after_load_checkpoint(_Runner(other, 'stage1.pth', resume), saved)
+
+
+def test_training_writes_weights_only_checkpoints_atomically(tmp_path):
+    import zipfile
+
+    from tgrip.utils.checkpoint import safe_torch_load
+    work = tmp_path / 'toy'
+    load_tool('train').main([TOY, '--work-dir', str(work)])
+    for name in ('iter_2.pth', 'iter_4.pth'):
+        with zipfile.ZipFile(work / name) as z:
+            data = z.read(next(n for n in z.namelist() if n.endswith('data.pkl')))
+        assert b'getattr' not in data and b'HistoryBuffer' not in data, name
+        ckpt = safe_torch_load(str(work / name))
+        assert ckpt['meta']['tgrip'] == dict(bev_grid=None, teacher=None, embed_dim=None)
+    assert not [n for n in os.listdir(work) if '.tmp-' in n]
