@@ -1,6 +1,5 @@
 """tgrip.utils.checkpoint: weights-only loads with an allowlist, atomic writes, resume pick-up."""
 import os
-import os.path as osp
 import pickle
 import sys
 
