@@ -48,6 +48,25 @@ def test_malicious_file_is_refused_naming_global_and_file(tmp_path):
     assert marker.exists()
 
 
+class ConverterMeta:
+    """A plain class a converter may choose to allow for one load."""
+
+    def __init__(self, name):
+        self.name = name
+
+
+def test_extra_allowed_globals_for_one_load(tmp_path):
+    path = str(tmp_path / 'm.pth')
+    torch.save({'meta': ConverterMeta('x'), 'w': torch.ones(1)}, path)
+    with pytest.raises(UnsafeCheckpointError, match='ConverterMeta'):
+        safe_torch_load(path)
+    assert safe_torch_load(path, extra_allowed=[ConverterMeta])['meta'].name == 'x'
+    name = f'{ConverterMeta.__module__}.ConverterMeta'
+    assert safe_torch_load(path, extra_allowed=[(ConverterMeta, name)])['meta'].name == 'x'
+    with pytest.raises(UnsafeCheckpointError):  # allowed for that load only
+        safe_torch_load(path)
+
+
 def test_getattr_is_not_allowed_in_general(tmp_path):
     class GetattrPayload:
         def __reduce__(self):  # getattr(<a class>, name): how an attack reaches eval / system
