@@ -38,7 +38,7 @@ import torch
 __all__ = [
     'safe_torch_load', 'load_local_checkpoint', 'atomic_save_checkpoint', 'to_safe_checkpoint',
     'patch_checkpoint_loading', 'checkpoint_problem', 'find_resumable_checkpoint',
-    'check_state_dict_coverage', 'CheckpointError', 'UnsafeCheckpointError',
+    'check_state_dict_coverage', 'allowed_globals', 'CheckpointError', 'UnsafeCheckpointError',
     'CheckpointReadError', 'CheckpointMismatchError'
 ]
 
