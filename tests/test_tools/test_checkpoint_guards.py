@@ -10,8 +10,8 @@ import pytest
 import torch
 
 from conftest import REPO_ROOT
-from fixtures.checkpoints import malicious_checkpoint
-from fixtures.tools import load_tool
+from tests.fixtures.checkpoints import malicious_checkpoint
+from tests.fixtures.tools import load_tool
 from tgrip.utils.checkpoint import CheckpointMismatchError, UnsafeCheckpointError
 
 TINY = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')

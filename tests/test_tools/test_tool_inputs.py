@@ -9,7 +9,7 @@ import pickle
 import pytest
 
 from conftest import REPO_ROOT
-from fixtures.tools import load_tool
+from tests.fixtures.tools import load_tool
 from tgrip.utils import load_config
 from tgrip.utils.checkpoint import CheckpointReadError
 from tgrip.utils.config_loading import UnknownConfigKeyError

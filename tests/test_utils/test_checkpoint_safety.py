@@ -8,7 +8,7 @@ import pytest
 import torch
 from mmengine.logging import HistoryBuffer
 
-from fixtures.checkpoints import malicious_checkpoint
+from tests.fixtures.checkpoints import malicious_checkpoint
 from tgrip.utils.checkpoint import (CheckpointMismatchError, CheckpointReadError,
                                     UnsafeCheckpointError, atomic_save_checkpoint,
                                     atomic_torch_save, check_state_dict_coverage,
