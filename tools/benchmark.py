@@ -39,7 +39,7 @@ from tgrip.utils.benchmarking import (bench_data, bench_metric, bench_model, ben
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='TGRIP benchmarks')
+    parser = argparse.ArgumentParser(description='TGRIP benchmarks', allow_abbrev=False)
     parser.add_argument('--data', metavar='CONFIG', help='benchmark the training pipeline')
     parser.add_argument('--teacher', metavar='CONFIG',
                         help='benchmark the semantic teacher of this config')

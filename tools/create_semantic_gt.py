@@ -19,7 +19,8 @@ from tgrip.utils import init_distributed, load_config, teardown_distributed
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='Build the semantic teacher embedding cache')
+    parser = argparse.ArgumentParser(description='Build the semantic teacher embedding cache',
+                                     allow_abbrev=False)
     parser.add_argument('config', help='the training config (semantic_teacher, semantic_cache)')
     parser.add_argument('--splits', nargs='+', default=['train', 'val'],
                         choices=sorted(SPLIT_LOADERS), help='splits whose infos are encoded')

@@ -450,15 +450,13 @@ def convert_official_checkpoint(src: str, dst: str, config: Optional[str] = None
     report.update(permuted=permuted, ignored_globals=ignored, config=config or official_config,
                   num_tensors=len(converted), semantic_dim=semantic_dim, fresh_keys=fresh,
                   target=target)
+    # what CheckpointGuardHook checks: the width is known; the grid is not (long and short
+    # range files have the same keys) and neither is the teacher beyond its width
     meta = dict(converted_from=osp.basename(src), converter='tgrip_official_to_mmengine',
                 config=config or official_config, target=target, semantic_dim=semantic_dim,
-                fresh_keys=fresh)
+                fresh_keys=fresh, tgrip=dict(bev_grid=None, teacher=None,
+                                             embed_dim=semantic_dim))
     os.makedirs(osp.dirname(osp.abspath(dst)), exist_ok=True)
-    tmp = f'{dst}.tmp{os.getpid()}'
-    try:
-        torch.save(dict(state_dict=converted, meta=meta), tmp)
-        os.replace(tmp, dst)
-    finally:
-        if osp.exists(tmp):
-            os.remove(tmp)
+    from tgrip.utils.checkpoint import atomic_torch_save
+    atomic_torch_save(dict(state_dict=converted, meta=meta), dst)
     return report
