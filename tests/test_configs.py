@@ -83,10 +83,11 @@ def tiny_swap(cfg):
     model = tiny.model
     model.bev_grid = cfg.model.bev_grid
     model.postprocess = cfg.model.postprocess
-    model.losses = cfg.model.losses
+    model.head.losses = cfg.model.head.losses
     if is_stage2(cfg):
         model.semantic_head = dict(tiny.semantic_head,
-                                   embed_dim=cfg.model.semantic_head.embed_dim)
+                                   embed_dim=cfg.model.semantic_head.embed_dim,
+                                   loss_semantic=cfg.model.semantic_head.loss_semantic)
     return model
 
 
@@ -174,9 +175,9 @@ def test_config_is_consistent_and_builds(path):
     assert model.postprocess_cfg['nms_kernel'] == kernel
     if is_stage2(cfg):
         assert model.semantic_head.out_layer.out_channels == cfg.semantic_teacher['embed_dim']
-        assert 'semantic' in model.losses
+        assert 'semantic' in model.loss_weighting.names
     else:
-        assert model.semantic_head is None and 'semantic' not in model.losses
+        assert model.semantic_head is None and 'semantic' not in model.loss_weighting.names
 
 
 @pytest.mark.parametrize('path', PAPER, ids=[osp.relpath(p, CONFIG_DIR) for p in PAPER])

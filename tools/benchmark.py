@@ -370,7 +370,7 @@ def bench_metric(config: str, windows: int, repeats: int, cfg_options=None) -> l
     import torch
 
     from tgrip.evaluation.metrics import BEVInstanceMetric
-    from tgrip.evaluation.postprocess import predict_instances
+    from tgrip.models.utils import predict_instances
     from tgrip.geometry.bev_grid import bev_grid_size
     from tgrip.structures import BEVDataSample
 

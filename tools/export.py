@@ -2,7 +2,7 @@
 
 The exported checkpoint holds only what inference needs:
 
-- the weights without the semantic head, the loss modules and the learned loss weights
+- the weights without the semantic head and the learned loss weights
   (:data:`tgrip.models.tgrip.TRAINING_ONLY_PREFIXES`);
 - no optimizer, parameter-scheduler or message-hub state;
 - ``meta.cfg``: the deploy config (``model.semantic_head=None``, no losses / loss weighting,
@@ -72,7 +72,8 @@ def deploy_config(cfg: Config) -> Config:
     cfg = copy.deepcopy(cfg)
     model = cfg.model
     model.semantic_head = None
-    model.losses = None
+    if isinstance(model.get('head'), dict):
+        model.head.losses = None
     model.loss_weighting = None
     model.pop('init_cfg', None)  # the weights come from this file, not from an initialiser
     if isinstance(model.get('backbone'), dict) and 'pretrained' in model.backbone:

@@ -48,6 +48,7 @@ def parse_args(argv=None):
 def load_model(cfg, checkpoint: str, device: str = 'cpu'):
     import torch
 
+    from tgrip.models.tgrip import TRAINING_ONLY_PREFIXES
     from tgrip.registry import MODELS
     from tgrip.utils import load_local_checkpoint
     model = MODELS.build(cfg.model)
@@ -55,8 +56,7 @@ def load_model(cfg, checkpoint: str, device: str = 'cpu'):
         state = load_local_checkpoint(checkpoint, map_location='cpu')
         state = state.get('state_dict', state)
         missing, unexpected = model.load_state_dict(state, strict=False)
-        missing = [k for k in missing if not k.startswith(('semantic_head.', 'loss_weighting.',
-                                                           'losses.'))]
+        missing = [k for k in missing if not k.startswith(TRAINING_ONLY_PREFIXES)]
         if missing or unexpected:
             print(f'visualize: checkpoint mismatch: {len(missing)} missing (e.g. '
                   f'{missing[:3]}), {len(unexpected)} unexpected (e.g. {unexpected[:3]})',

@@ -82,7 +82,7 @@ def test_paper_config_parameter_counts():
         one = PyramidTaskHead(2)
         three = MultiTaskPyramidHead()
         four = MultiTaskPyramidHead(tasks=TASKS)
-        sem512, sem768 = SemanticHead(), SemanticHead(embed_dim=768)
+        sem512, sem768 = SemanticHead(embed_dim=512), SemanticHead(embed_dim=768)
     assert num_params(one) == 20_584_690
     assert num_params(three) == 61_754_005
     assert num_params(four) == 82_338_695  # the authors' 4 heads (TGRIP_FACTS §3.10)

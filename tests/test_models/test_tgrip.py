@@ -247,7 +247,7 @@ def test_bev_grid_is_one_dict_shared_with_the_model():
         MODELS.build(cfg.model)
     cfg = tiny_model_cfg()
     cfg.model.temporal.bev_size = (80, 80)
-    with pytest.raises(ValueError, match='does not match the grid'):
+    with pytest.raises(ValueError, match='temporal.bev_size is set.*leave it unset'):
         MODELS.build(cfg.model)
 
 
@@ -266,14 +266,14 @@ def test_semantic_embed_dim_flows_from_the_teacher_config(tmp_path):
     assert cfg.model.bev_grid == cfg.train_dataloader.dataset.bev_grid == cfg.bev_grid
     assert model.temporal.bev_size == (80, 80)
     assert model.semantic_head.out_layer.out_channels == cfg.semantic_teacher.embed_dim == 24
-    assert 'semantic' in model.losses
+    assert 'semantic' in model.loss_weighting.names
     cfg.model.semantic_head.embed_dim = None
     with pytest.raises(ValueError, match='embed_dim'):
         MODELS.build(cfg.model)
     # the baseline drops the semantic loss but keeps every produced output's loss
-    assert list(build(tiny_model_cfg()).losses) == ['segmentation', 'flow', 'centerness']
+    assert list(build(tiny_model_cfg()).head.losses) == ['segmentation', 'flow', 'centerness']
     bad = tiny_model_cfg()
-    bad.model.losses.pop('flow')
+    bad.model.head.losses.pop('flow')
     with pytest.raises(ValueError, match=r"\['flow'\] have no loss"):
         MODELS.build(bad.model)
 

@@ -1,10 +1,10 @@
-"""Evaluation: post-processing of the network outputs and the BEV IoU / VPQ metric.
+"""Evaluation: the BEV IoU / VPQ metric on the predicted instance maps.
 
-Importing this package registers the metrics (the METRICS registry's location).
+Importing this package registers the metrics (the METRICS registry's location). The
+post-processing that makes the instance maps is model inference
+(:mod:`tgrip.models.utils.instance_postprocess`).
 """
-from . import metrics, postprocess
+from . import metrics
 from .metrics import *  # noqa: F401,F403
-from .postprocess import (centre_heatmap, find_instance_centres, group_pixels,
-                          nms_kernel_from_extent, predict_instances, warp_instance_ids)
 
-__all__ = metrics.__all__ + postprocess.__all__
+__all__ = metrics.__all__

@@ -10,9 +10,10 @@
 # unset and filled from the top-level `semantic_teacher` by every tool (late binding,
 # tgrip/utils/semantic_refs.py), so the teacher's width is never typed twice.
 
-# Recipe of the semantic head (TGRIP_FACTS §3.9), without embed_dim (see above).
+# Recipe of the semantic head (TGRIP_FACTS §3.9) and its loss, without embed_dim (see above).
 semantic_head = dict(type='SemanticHead', in_channels=128, num_frames=3, hidden_channels=1024,
-                     num_blocks=2, dropout=0.1, outer_residual=False)
+                     num_blocks=2, dropout=0.1, outer_residual=False,
+                     loss_semantic=dict(type='SemanticCosineLoss'))
 
 model = dict(
     type='TGRIP',
@@ -36,21 +37,19 @@ model = dict(
                   drop_rate=0.1, attn_drop_rate=0.1, drop_path_rate=0.1,
                   use_motion_module=True),
     # One pyramid per task (authors), T_in 3 -> T_out 6, channels 16/24/32/48/64. Add
-    # offsets=2 to `tasks` for the authors' fourth (auxiliary) head.
+    # offsets=2 to `tasks` for the authors' fourth (auxiliary) head: only the losses of the
+    # head's tasks are built, so the offsets loss waits here.
     head=dict(type='MultiTaskPyramidHead', tasks=dict(segmentation=2, flow=2, centerness=1),
               pyramid=dict(type='PyramidPredictor', in_channels=128, out_channels=64,
                            in_frames=3, out_frames=6, mid_channels=(16, 24, 32, 48, 64)),
-              shared_pyramid=False),
+              shared_pyramid=False,
+              losses=dict(
+                  segmentation=dict(type='SegmentationLoss', class_weights=(1.0, 2.0),
+                                    top_k_ratio=0.25, future_discount=0.95, ignore_index=255),
+                  flow=dict(type='FlowLoss', beta=1.0, ignore_index=255),
+                  centerness=dict(type='CenternessLoss'),
+                  offsets=dict(type='OffsetLoss', ignore_index=255))),
     # semantic_head: absent = None, the baseline (see the top of this file)
-    # Only the losses of produced outputs are built (offsets / semantic are dropped without
-    # their heads), so this one dict serves the baseline and TGRIP.
-    losses=dict(
-        segmentation=dict(type='SegmentationLoss', class_weights=(1.0, 2.0), top_k_ratio=0.25,
-                          future_discount=0.95, ignore_index=255),
-        flow=dict(type='FlowLoss', beta=1.0, ignore_index=255),
-        centerness=dict(type='CenternessLoss'),
-        offsets=dict(type='OffsetLoss', ignore_index=255),
-        semantic=dict(type='SemanticCosineLoss')),
     loss_weighting=dict(type='UncertaintyWeighting'),
     postprocess=dict(conf_threshold=0.1, nms_kernel=5),
 )

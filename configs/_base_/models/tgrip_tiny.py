@@ -5,7 +5,8 @@
 # Sides of the grid must be divisible by temporal.patch_size (4).
 
 semantic_head = dict(type='SemanticHead', in_channels=32, num_frames=3, hidden_channels=32,
-                     num_blocks=1, dropout=0.1, outer_residual=False)
+                     num_blocks=1, dropout=0.1, outer_residual=False,
+                     loss_semantic=dict(type='SemanticCosineLoss'))
 
 model = dict(
     type='TGRIP',
@@ -26,15 +27,14 @@ model = dict(
     head=dict(type='MultiTaskPyramidHead', tasks=dict(segmentation=2, flow=2, centerness=1),
               pyramid=dict(type='PyramidPredictor', in_channels=32, out_channels=16,
                            in_frames=3, out_frames=6, mid_channels=(8, 8, 12, 12, 16)),
-              shared_pyramid=True),
+              shared_pyramid=True,
+              losses=dict(
+                  segmentation=dict(type='SegmentationLoss', class_weights=(1.0, 2.0),
+                                    top_k_ratio=0.25, future_discount=0.95, ignore_index=255),
+                  flow=dict(type='FlowLoss', beta=1.0, ignore_index=255),
+                  centerness=dict(type='CenternessLoss'),
+                  offsets=dict(type='OffsetLoss', ignore_index=255))),
     # semantic_head: absent = None, the baseline (see the top of this file)
-    losses=dict(
-        segmentation=dict(type='SegmentationLoss', class_weights=(1.0, 2.0), top_k_ratio=0.25,
-                          future_discount=0.95, ignore_index=255),
-        flow=dict(type='FlowLoss', beta=1.0, ignore_index=255),
-        centerness=dict(type='CenternessLoss'),
-        offsets=dict(type='OffsetLoss', ignore_index=255),
-        semantic=dict(type='SemanticCosineLoss')),
     loss_weighting=dict(type='UncertaintyWeighting'),
     postprocess=dict(conf_threshold=0.1, nms_kernel=5),
 )

@@ -28,7 +28,7 @@ class StageCheckpointHook(Hook):
 
     The file holds ``meta`` (source, epoch, iteration) and ``state_dict``: the model weights
     without the training-only parts (:data:`tgrip.models.tgrip.TRAINING_ONLY_PREFIXES`: semantic
-    head, loss modules, learned loss weights), no optimizer or scheduler state. So the next stage
+    head, learned loss weights), no optimizer or scheduler state. So the next stage
     starts with fresh loss weights and a fresh semantic head and restarts its optimizer and
     schedule, as the authors do (TGRIP_FACTS §7). It is written atomically (never half-written).
 

@@ -2,9 +2,8 @@
 import pytest
 import torch
 
-from tgrip.evaluation.postprocess import (centre_heatmap, find_instance_centres, group_pixels,
-                                          nms_kernel_from_extent, predict_instances,
-                                          warp_instance_ids)
+from tgrip.models.utils import (centre_heatmap, find_instance_centres, group_pixels,
+                                nms_kernel_from_extent, predict_instances, warp_instance_ids)
 
 T = 6
 FG, BG = torch.tensor([-4.0, 4.0]), torch.tensor([4.0, -4.0])  # logits; P(vehicle) ~ 0.9997
