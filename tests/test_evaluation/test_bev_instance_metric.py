@@ -236,30 +236,32 @@ def test_dictionary_survives_gaps():
     assert out['vpq'] == pytest.approx(0.5)
 
 
-def test_duplicated_sample_idx_counted_once():
+def test_ddp_padding_is_dropped_by_evaluate_size():
+    """DDP samplers pad the last round by repeating the first windows; mmengine's
+    ``BaseMetric.evaluate(size)`` cuts the gathered results to the dataset's size."""
     gt = one_object(1)
     a = sample(gt, gt, idx=0)
     b = sample(gt, empty(), idx=1)
     metric = BEVInstanceMetric()
     metric.process(None, [a, b])
     metric.process(None, [dict(a)])  # DDP sampler padding repeats window 0
-    out = metric.compute_metrics(metric.results)
-    assert out['num_windows'] == 2
-    assert out['vpq'] == pytest.approx(2 / 3)  # as in test_two_samples_pooled_not_averaged
-    # without the de-duplication the repeated window would give 10 / (10 + 2.5) = 0.8
-    assert out['vpq'] != pytest.approx(0.8)
+    out = metric.evaluate(size=2)
+    assert out['bev/num_windows'] == 2
+    assert out['bev/vpq'] == pytest.approx(2 / 3)  # as in test_two_samples_pooled_not_averaged
+    # had the repeated window counted it would give 10 / (10 + 2.5) = 0.8
+    assert out['bev/vpq'] != pytest.approx(0.8)
 
 
 def test_concatenated_val_sets_keep_windows_with_equal_indices():
-    """Two datasets concatenated: their windows share indices but not tokens; both count, and a
-    DDP repeat (same token) still counts once."""
+    """Two datasets concatenated: their windows share indices (and could share tokens); both
+    count, nothing is keyed or de-duplicated."""
     gt = one_object(1)
-    a = dict(sample(gt, gt, idx=0), token='scene-a-0')
-    b = dict(sample(gt, empty(), idx=0), token='scene-b-0')
+    a = sample(gt, gt, idx=0)
+    b = sample(gt, empty(), idx=0)
     metric = BEVInstanceMetric()
-    metric.process(None, [a, b, dict(a)])
-    out = metric.compute_metrics(metric.results)
-    assert out['num_windows'] == 2 and out['vpq'] == pytest.approx(2 / 3)
+    metric.process(None, [a, b])
+    out = metric.evaluate(size=2)
+    assert out['bev/num_windows'] == 2 and out['bev/vpq'] == pytest.approx(2 / 3)
 
 
 def test_iou_uses_segmentation_and_ignores_unlabelled_gt():

@@ -5,10 +5,10 @@ Hand-written from reference/METRICS.md (FIERY / PowerBEV / TGRIP protocol): mmen
 TP / FP / FN (and the VPQ IoU sum) are summed over every evaluated frame of every window and
 the ratio is taken once at the end (not a mean of per-frame or per-window scores).
 
-``process`` reduces each window to a few per-frame integers (CPU numpy, tagged with the window's
-key: its present sample ``token``, else ``sample_idx``); ``compute_metrics`` counts each key once
-(DDP samplers pad the last round with repeated windows) and adds them up. The token, not the
-index, is the key so that a concatenation of val sets (indices restart at 0) loses nothing.
+``process`` reduces each window to a few per-frame integers (CPU numpy), one result per window;
+``compute_metrics`` adds them up. Under DDP, mmengine's ``BaseMetric.evaluate(size)`` gathers the
+ranks' results in dataset order and cuts them to the dataset's size, which drops the windows the
+distributed sampler repeats to pad its last round.
 """
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -59,7 +59,7 @@ class BEVInstanceMetric(BaseMetric):
 
     Reads from each data sample (a ``BEVDataSample`` or its dict): ``pred_instance`` and
     ``pred_segmentation`` (T_out, H, W), ``gt_instance`` and ``gt_segmentation`` (T_out, H, W),
-    and the meta keys ``sample_idx`` and ``output_frames`` (e.g. (-1, 0, 1, 2, 3, 4)).
+    and the meta key ``output_frames`` (e.g. (-1, 0, 1, 2, 3, 4)).
 
     Reported keys (with ``default_prefix='bev'``):
         ``bev/iou`` (vehicle IoU pooled over the evaluated frames and windows), ``bev/vpq``,
@@ -133,31 +133,18 @@ class BEVInstanceMetric(BaseMetric):
             vpq = vpq_window_stats(pred_ins[idx], gt_ins.to(device)[idx], self.iou_threshold)
             if self._sample_protocol is None:
                 self._sample_protocol = dict(_field(sample, 'postprocess') or {})
-            token, sample_idx = _field(sample, 'token'), _field(sample, 'sample_idx')
-            key = str(token) if token is not None else (
-                None if sample_idx is None else int(sample_idx))
             self.results.append(dict(
-                key=key,
                 seg_tp=seg['tp'], seg_fp=seg['fp'], seg_fn=seg['fn'],
                 tp=vpq['tp'], fp=vpq['fp'], fn=vpq['fn'], iou_sum=vpq['iou_sum']))
 
     def compute_metrics(self, results: List[dict]) -> Dict[str, float]:
-        """Pool the per-window sums (each window key once) and form the ratios."""
-        seen = set()
-        unique = []
-        for r in results:
-            key = r.get('key')
-            if key is not None:
-                if key in seen:
-                    continue  # DDP padding duplicate
-                seen.add(key)
-            unique.append(r)
-        if unique:
-            lengths = {len(r['tp']) for r in unique}
+        """Pool the per-window sums and form the ratios."""
+        if results:
+            lengths = {len(r['tp']) for r in results}
             if len(lengths) != 1:
                 raise ValueError(f'BEVInstanceMetric: windows with different numbers of '
                                  f'evaluated frames {sorted(lengths)}')
-            sums = {k: np.sum([r[k] for r in unique], axis=0) for k in _SUMS}
+            sums = {k: np.sum([r[k] for r in results], axis=0) for k in _SUMS}
         else:
             n = len(self._frame_names or [])
             sums = {k: np.zeros(n) for k in _SUMS}
@@ -170,12 +157,11 @@ class BEVInstanceMetric(BaseMetric):
             metrics[f'iou_{name}'] = pooled_iou(sums['seg_tp'][k], sums['seg_fp'][k],
                                                 sums['seg_fn'][k])
         # a float: mmengine's logger writes numpy ints (its scalar buffers) as null in the JSON
-        metrics['num_windows'] = float(len(unique))
+        metrics['num_windows'] = float(len(results))
         protocol = dict((self.dataset_meta or {}).get('protocol') or {})
         protocol.update(self._sample_protocol or {})
         protocol.update(self.protocol)
-        print_log(f'BEVInstanceMetric: {len(unique)} windows ({len(results) - len(unique)} '
-                  f'duplicates dropped), frames {names}, VPQ TP/FP/FN = '
+        print_log(f'BEVInstanceMetric: {len(results)} windows, frames {names}, VPQ TP/FP/FN = '
                   f'{int(sums["tp"].sum())}/{int(sums["fp"].sum())}/{int(sums["fn"].sum())}, '
                   f'protocol {protocol or "unknown"}', logger='current')
         self._sample_protocol = None
