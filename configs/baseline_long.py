@@ -14,5 +14,6 @@
 _base_ = ['./_base_/datasets/nus_bev_long.py', './_base_/models/tgrip.py',
           './_base_/schedules/onecycle_70e.py', './_base_/default_runtime.py']
 
-model = dict(bev_grid=_base_.bev_grid)  # the dataset's grid (targets, model, metric agree)
+# the range's grid (targets, model, metric agree) and centre-NMS window
+model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel))
 custom_hooks = [dict(type='StageCheckpointHook', filename='stage1.pth')]

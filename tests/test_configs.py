@@ -26,8 +26,8 @@ CONFIGS = sorted(p for p in glob.glob(osp.join(CONFIG_DIR, '**', '*.py'), recurs
                  if f'{osp.sep}_base_{osp.sep}' not in p)
 IDS = [osp.relpath(p, CONFIG_DIR) for p in CONFIGS]
 PAPER = [p for p in CONFIGS if f'{osp.sep}demo{osp.sep}' not in p]
-SHORT_GRID = dict(xbound=(-15.0, 15.0, 0.15), ybound=(-15.0, 15.0, 0.15), zbound=(-10.0, 10.0, 20.0))
-LONG_GRID = dict(xbound=(-50.0, 50.0, 0.5), ybound=(-50.0, 50.0, 0.5), zbound=(-10.0, 10.0, 20.0))
+SHORT_GRID = dict(xbound=(-15.0, 15.0, 0.15), ybound=(-15.0, 15.0, 0.15))
+LONG_GRID = dict(xbound=(-50.0, 50.0, 0.5), ybound=(-50.0, 50.0, 0.5))
 
 # One row per row of the paper's Tables I-III (long and short range): the config of each.
 PAPER_ROWS = {
@@ -60,7 +60,7 @@ def expected_teacher(path):
 
 
 def grid_key(grid):
-    return {k: tuple(float(v) for v in grid[k]) for k in ('xbound', 'ybound', 'zbound')}
+    return {k: tuple(float(v) for v in grid[k]) for k in ('xbound', 'ybound')}
 
 
 def pipeline_types(pipeline):

@@ -21,7 +21,8 @@ _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py'
 
 # the semantic head's width and the transform's teacher / cache follow `semantic_teacher` and
 # `semantic_cache` (late-bound by the tools: tgrip/utils/semantic_refs.py)
-model = dict(bev_grid=_base_.bev_grid, semantic_head=_base_.semantic_head)
+model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel),
+             semantic_head=_base_.semantic_head)
 
 # as demo_baseline.py (no BEV rigid augmentation), plus the teacher targets of the present frame
 train_pipeline = [

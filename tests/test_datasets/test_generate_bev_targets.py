@@ -39,7 +39,8 @@ def make_results(frames, present=None, present_idx=1, bev_aug=None, ego2globals=
 def run(frames, grid=LONG, **kwargs):
     ctor = {k: kwargs.pop(k) for k in list(kwargs)
             if k in ('min_visibility', 'categories', 'yaw_only', 'centerness_sigma')}
-    return GenerateBEVTargets(bev_grid=grid, **ctor).transform(make_results(frames, **kwargs))
+    results = dict(make_results(frames, **kwargs), bev_grid=grid)
+    return GenerateBEVTargets(**ctor).transform(results)
 
 
 def centroid(mask):
@@ -53,9 +54,9 @@ def mask_iou(a, b):
 
 
 def test_build_from_registry_and_shapes():
-    t = TRANSFORMS.build(dict(type='GenerateBEVTargets', bev_grid=LONG))
+    t = TRANSFORMS.build(dict(type='GenerateBEVTargets'))
     assert isinstance(t, GenerateBEVTargets)
-    out = t(make_results([[make_ann('a0', 'i0', [10, 5, 0])]] * 6))
+    out = t(dict(make_results([[make_ann('a0', 'i0', [10, 5, 0])]] * 6), bev_grid=LONG))
     h, w = bev_grid_size(LONG)
     assert out['gt_segmentation'].shape == (6, h, w) and out['gt_segmentation'].dtype == np.uint8
     assert out['gt_instance'].shape == (6, h, w) and out['gt_instance'].dtype == np.int32
@@ -216,7 +217,7 @@ def test_categories_and_visibility():
     car1 = run([[anns[0]]], present_idx=0)['gt_segmentation'][0]
     np.testing.assert_array_equal(seg1 - seg2, car1)  # exactly the visibility-1 car is removed
     with pytest.raises(ValueError, match='min_visibility'):
-        GenerateBEVTargets(bev_grid=LONG, min_visibility=5)
+        GenerateBEVTargets(min_visibility=5)
 
 
 def test_empty_window():
@@ -250,10 +251,9 @@ def test_bev_grid_resolution_rules():
         GenerateBEVTargets().transform(dict(res))
     out = GenerateBEVTargets().transform(dict(res, bev_grid=SHORT))
     assert out['gt_instance'].shape == (1, *bev_grid_size(SHORT))
-    with pytest.raises(ValueError, match='differs'):
-        GenerateBEVTargets(bev_grid=LONG).transform(dict(res, bev_grid=SHORT))
     with pytest.raises(ValueError, match='whole number'):
-        GenerateBEVTargets(bev_grid=dict(xbound=(-50, 50, 0.3), ybound=(-50, 50, 0.5)))
+        GenerateBEVTargets().transform(
+            dict(res, bev_grid=dict(xbound=(-50, 50, 0.3), ybound=(-50, 50, 0.5))))
 
 
 def _scene(rng, n=15, span=35.0):
@@ -418,8 +418,8 @@ def test_matches_literal_recipe(grid):
                                  yaw=rng.uniform(-np.pi, np.pi)))
         frames.append(anns)
     aug = rigid_from_yaw([3.3, -1.7, 0.0], 0.25)
-    out = GenerateBEVTargets(bev_grid=grid).transform(
-        make_results(frames, present=present, bev_aug=aug))
+    out = GenerateBEVTargets().transform(
+        dict(make_results(frames, present=present, bev_aug=aug), bev_grid=grid))
     inst, off, heat, flow = _literal_reference(frames, present, grid, aug)
     np.testing.assert_array_equal(out['gt_instance'], inst)
     np.testing.assert_array_equal(out['gt_offset'], off)

@@ -238,8 +238,7 @@ def test_no_hardcoded_cuda_in_the_package():
 
 # --------------------------------------------------------------------------- configuration
 def test_bev_grid_is_one_dict_shared_with_the_model():
-    cfg = tiny_model_cfg(bev_grid=dict(xbound=(-12, 12, 1.0), ybound=(-16, 16, 1.0),
-                                       zbound=(-10, 10, 20)))
+    cfg = tiny_model_cfg(bev_grid=dict(xbound=(-12, 12, 1.0), ybound=(-16, 16, 1.0)))
     model = build(cfg)
     assert model.bev_encoder.bev_shape == (24, 32) and model.temporal.bev_size == (24, 32)
     cfg.model.bev_grid = None

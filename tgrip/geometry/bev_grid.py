@@ -1,8 +1,9 @@
 """The BEV grid: size, resolution and metres <-> cell coordinates (pure numpy).
 
-A ``bev_grid`` dict is ``dict(xbound=(x_min, x_max, res_x), ybound=(y_min, y_max, res_y),
-zbound=(z_min, z_max, res_z))`` in the present ego frame (x forward, y left, z up), e.g. the long
-range ``xbound=(-50, 50, 0.5)`` or the short range ``xbound=(-15, 15, 0.15)``.
+A ``bev_grid`` dict is ``dict(xbound=(x_min, x_max, res_x), ybound=(y_min, y_max, res_y))`` in
+the present ego frame (x forward, y left, z up), e.g. the long range ``xbound=(-50, 50, 0.5)`` or
+the short range ``xbound=(-15, 15, 0.15)``. The grid is 2-D: the heights the BEV encoder samples
+are its own ``pillar_heights``.
 
 Final layout (DESIGN.md §6): ``H = (x_max - x_min) / res_x`` rows, ``W = (y_max - y_min) / res_y``
 columns; row 0 = front (+x), column 0 = left (+y). Cell (r, c) *samples* the metric point
@@ -70,7 +71,7 @@ def parse_bev_grid(bev_grid):
     """Validate a ``bev_grid`` dict and return a :class:`BEVGrid`.
 
     Args:
-        bev_grid (dict | BEVGrid): with ``xbound`` and ``ybound`` (``zbound`` is not needed here).
+        bev_grid (dict | BEVGrid): with ``xbound`` and ``ybound`` (other keys are not read).
 
     Raises:
         ValueError: missing bound, non-numeric, non-positive resolution, max <= min, or a span that

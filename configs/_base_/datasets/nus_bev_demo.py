@@ -3,7 +3,7 @@
 # 1 m cells over ±40 m.
 _base_ = ['./nus_bev_long.py']
 data_root = 'data/demo/'
-bev_grid = dict(xbound=(-40.0, 40.0, 1.0), ybound=(-40.0, 40.0, 1.0), zbound=(-10.0, 10.0, 20.0))
+bev_grid = dict(xbound=(-40.0, 40.0, 1.0), ybound=(-40.0, 40.0, 1.0))  # nms_kernel: the long's
 image_size = (112, 200)
 
 train_pipeline = [

@@ -1,9 +1,13 @@
 # nuScenes temporal BEV windows, long range (±50 m at 0.5 m, 200 x 200 cells).
-# The short-range variant only changes `bev_grid` (see nus_bev_short.py); everything that needs
-# the grid (targets, model, metric) reads this one dict.
+# The short-range variant changes `bev_grid` and `nms_kernel` (see nus_bev_short.py); everything
+# that needs the grid (targets, model, metric) reads this one dict. The BEV is 2-D: the heights
+# the encoder samples are its own `pillar_heights`.
 dataset_type = 'NuScenesBEVDataset'
 data_root = 'data/nuscenes/'
-bev_grid = dict(xbound=(-50.0, 50.0, 0.5), ybound=(-50.0, 50.0, 0.5), zbound=(-10.0, 10.0, 20.0))
+bev_grid = dict(xbound=(-50.0, 50.0, 0.5), ybound=(-50.0, 50.0, 0.5))
+# centre-NMS window (cells) of the post-processing at this range (the authors' value); a
+# top-level config passes it on: model = dict(postprocess=dict(nms_kernel=_base_.nms_kernel))
+nms_kernel = 5
 input_frames = (-2, -1, 0)
 output_frames = (-1, 0, 1, 2, 3, 4)
 # Vehicles as the authors (the 10 nuScenes vehicle.* classes); min_visibility=1 keeps all,

@@ -1,10 +1,9 @@
 # TGRIP at the paper's hyperparameters (long range; TGRIP_FACTS §3). Baseline: no semantic head.
 #
-# The BEV grid is the dataset's one dict. A top-level config combines this file with a dataset
-# base and passes the grid on (nothing here knows the grid size):
+# The BEV grid and the centre-NMS window are the range's (the dataset base). A top-level config
+# combines this file with a dataset base and passes both on (nothing here knows the range):
 #     _base_ = ['./_base_/datasets/nus_bev_long.py', './_base_/models/tgrip.py', ...]
-#     model = dict(bev_grid=_base_.bev_grid)
-# The short range also sets model.postprocess.nms_kernel=13 (the authors' value).
+#     model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel))
 #
 # Stage 2 (TGRIP proper) adds the semantic head (configs/_base_/stage2/): its embed_dim is left
 # unset and filled from the top-level `semantic_teacher` by every tool (late binding,
@@ -51,5 +50,5 @@ model = dict(
                   offsets=dict(type='OffsetLoss', ignore_index=255))),
     # semantic_head: absent = None, the baseline (see the top of this file)
     loss_weighting=dict(type='UncertaintyWeighting'),
-    postprocess=dict(conf_threshold=0.1, nms_kernel=5),
+    postprocess=dict(conf_threshold=0.1),  # + the range's nms_kernel (see the top)
 )

@@ -1,7 +1,8 @@
 # A tiny TGRIP for CPU tests and the demo (same architecture, small widths): EfficientViT-b0,
 # C = 32, 2 encoder layers, a small temporal transformer and one shared small pyramid.
 # Images of any size work (the demo's are 112x200); the grid comes from the dataset
-# (nus_bev_demo.py: 80x80 cells of 1 m): model = dict(bev_grid=_base_.bev_grid).
+# (nus_bev_demo.py: 80x80 cells of 1 m), with the range's centre-NMS window:
+# model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel)).
 # Sides of the grid must be divisible by temporal.patch_size (4).
 
 semantic_head = dict(type='SemanticHead', in_channels=32, num_frames=3, hidden_channels=32,
@@ -36,5 +37,5 @@ model = dict(
                   offsets=dict(type='OffsetLoss', ignore_index=255))),
     # semantic_head: absent = None, the baseline (see the top of this file)
     loss_weighting=dict(type='UncertaintyWeighting'),
-    postprocess=dict(conf_threshold=0.1, nms_kernel=5),
+    postprocess=dict(conf_threshold=0.1),  # + the range's nms_kernel (see the top)
 )

@@ -13,7 +13,8 @@
 _base_ = ['../datasets/nus_bev_long.py', '../models/tgrip.py',
           '../schedules/onecycle_40e_finetune.py', '../default_runtime.py']
 
-model = dict(bev_grid=_base_.bev_grid, semantic_head=_base_.semantic_head)
+model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel),
+             semantic_head=_base_.semantic_head)
 # Teacher targets of the present frame, right after GenerateBEVTargets (training only).
 train_pipeline = [
     *_base_.train_pipeline[:-1],  # images, augmentation, GenerateBEVTargets

@@ -3,8 +3,8 @@
 _base_ = ['../datasets/nus_bev_short.py', '../models/tgrip.py',
           '../schedules/onecycle_40e_finetune.py', '../default_runtime.py']
 
-model = dict(bev_grid=_base_.bev_grid, semantic_head=_base_.semantic_head,
-             postprocess=dict(nms_kernel=13))  # the authors' short-range value
+model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel),
+             semantic_head=_base_.semantic_head)
 train_pipeline = [
     *_base_.train_pipeline[:-1],  # images, augmentation, GenerateBEVTargets
     dict(type='LoadSemanticTargets'),  # teacher, cache_root, embed_dim: late-bound

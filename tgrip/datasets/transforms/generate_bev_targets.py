@@ -63,7 +63,7 @@ class GenerateBEVTargets(BaseTransform):
       ``category``, ``visibility``, global ``translation`` (3,), ``size`` (w, l, h) and
       ``rotation`` (w, x, y, z)).
     - present_ego2global (np.ndarray): (4, 4) LIDAR_TOP ego pose of the present frame.
-    - bev_grid (dict): only if not given to the constructor.
+    - bev_grid (dict): the dataset's grid (``NuScenesBEVDataset`` puts it in every item).
 
     Optional keys:
 
@@ -89,8 +89,6 @@ class GenerateBEVTargets(BaseTransform):
       instance, or None.
 
     Args:
-        bev_grid (dict, optional): ``dict(xbound=..., ybound=..., zbound=...)``. If None it is read
-            from ``results['bev_grid']``; if both are given they must agree.
         categories (Sequence[str]): kept categories (exact names). Default: the 10 nuScenes
             ``vehicle.*`` categories.
         min_visibility (int): keep annotations with visibility token >= this, per frame. 1 keeps all
@@ -102,15 +100,12 @@ class GenerateBEVTargets(BaseTransform):
     """
 
     def __init__(self,
-                 bev_grid=None,
                  categories=NUSCENES_VEHICLE_CATEGORIES,
                  min_visibility=1,
                  centerness_sigma=3.0,
                  yaw_only=True,
                  with_visibility=True,
                  ignore_index=255):
-        self.bev_grid = None if bev_grid is None else dict(bev_grid)
-        self._grid = None if bev_grid is None else parse_bev_grid(self.bev_grid)
         if isinstance(categories, str):
             categories = (categories, )
         self.categories = tuple(categories)
@@ -126,17 +121,12 @@ class GenerateBEVTargets(BaseTransform):
         self.ignore_index = ignore_index
 
     # ------------------------------------------------------------------ inputs
-    def _resolve_grid(self, results):
-        given = results.get('bev_grid')
-        if self._grid is None:
-            if given is None:
-                raise KeyError('GenerateBEVTargets needs a bev_grid: pass it to the constructor '
-                               "or put results['bev_grid']")
-            return parse_bev_grid(given)
-        if given is not None and parse_bev_grid(given)[:6] != self._grid[:6]:
-            raise ValueError(f"results['bev_grid'] {given!r} differs from the transform's "
-                             f'bev_grid {self.bev_grid!r}')
-        return self._grid
+    @staticmethod
+    def _resolve_grid(results):
+        if results.get('bev_grid') is None:
+            raise KeyError("GenerateBEVTargets needs results['bev_grid'], the dataset's grid "
+                           '(NuScenesBEVDataset(bev_grid=...) puts it in every item)')
+        return parse_bev_grid(results['bev_grid'])
 
     def _select(self, info, idx):
         """Kept annotations of one frame as arrays (after the category / visibility filter)."""
@@ -274,7 +264,7 @@ class GenerateBEVTargets(BaseTransform):
         return results
 
     def __repr__(self):
-        return (f'{self.__class__.__name__}(bev_grid={self.bev_grid}, '
-                f'categories={self.categories}, min_visibility={self.min_visibility}, '
+        return (f'{self.__class__.__name__}(categories={self.categories}, '
+                f'min_visibility={self.min_visibility}, '
                 f'centerness_sigma={self.centerness_sigma}, yaw_only={self.yaw_only}, '
                 f'with_visibility={self.with_visibility}, ignore_index={self.ignore_index})')

@@ -34,7 +34,7 @@ Reference points
     The metric sample point of cell (r, c) is the GT's own sample point (DESIGN.md §6):
     x = x_max - res_x (r + 1), y = y_max - res_y (c + 1) (:func:`tgrip.geometry.bev_sample_points`),
     not the cell centre, so queries and targets describe the same place. Pillars stack
-    ``pillar_heights`` (ego z, metres) on each. ``bev_grid['zbound']`` is not used.
+    ``pillar_heights`` (ego z, metres) on each (the grid itself is 2-D).
 
 Queries and positional embedding
     Learned queries (H*W, C), init 0.1·N(0, 1), shared by all frames. A separate, factorised
@@ -70,8 +70,9 @@ class BEVFormerEncoder(nn.Module):
     """Multi-camera, multi-frame image features -> BEV features in the present augmented grid.
 
     Args:
-        bev_grid (dict): ``dict(xbound=(x_min, x_max, res), ybound=..., zbound=...)``; the grid
-            size (H rows along x, W columns along y) comes from it.
+        bev_grid (dict): ``dict(xbound=(x_min, x_max, res), ybound=...)``, given by the
+            detector (``TGRIP(bev_grid=...)``); the grid size (H rows along x, W columns along
+            y) comes from it.
         embed_dims (int): C, BEV and image-feature channels.
         num_layers (int): L chained encoder layers.
         num_heads (int): attention heads.
