@@ -86,7 +86,7 @@ def tiny_swap(cfg):
     model.head.losses = cfg.model.head.losses
     if is_stage2(cfg):
         model.semantic_head = dict(tiny.semantic_head,
-                                   embed_dim=cfg.model.semantic_head.embed_dim,
+                                   out_channels=cfg.model.semantic_head.out_channels,
                                    loss_semantic=cfg.model.semantic_head.loss_semantic)
     return model
 
@@ -136,17 +136,16 @@ def test_config_is_consistent_and_builds(path):
     hooks = [h['type'] for h in cfg.get('custom_hooks', [])]
     if is_stage2(cfg):
         teacher = cfg.semantic_teacher
-        dim = teacher['embed_dim']
+        # the teacher config describes itself with its width (no weights are loaded)
+        from tgrip.teachers import describe_teacher
+        dim = describe_teacher(teacher)['embed_dim']
         # head width = teacher width = the semantic-GT transform's width and teacher
-        assert cfg.model.semantic_head.embed_dim == dim
+        assert cfg.model.semantic_head.out_channels == dim
         i = train_types.index('LoadSemanticTargets')
         assert train_types[i - 1] == 'GenerateBEVTargets'
         sem = cfg.train_dataloader.dataset.pipeline[i]
         assert sem['teacher'] == teacher and sem['embed_dim'] == dim
         assert sem['cache_root'] == cfg.semantic_cache['root']
-        # the teacher config describes itself with that width (no weights are loaded)
-        from tgrip.teachers import describe_teacher
-        assert describe_teacher(teacher)['embed_dim'] == dim
         if f'{osp.sep}demo{osp.sep}' not in path:
             assert (teacher['type'], teacher['model_name'], dim) == expected_teacher(path)
         # stage 2 initialises from the stage-1 config's published checkpoint, same grid
@@ -174,7 +173,7 @@ def test_config_is_consistent_and_builds(path):
     assert h == round((xb[1] - xb[0]) / xb[2])
     assert model.postprocess_cfg['nms_kernel'] == kernel
     if is_stage2(cfg):
-        assert model.semantic_head.out_layer.out_channels == cfg.semantic_teacher['embed_dim']
+        assert model.semantic_head.out_layer.out_channels == dim
         assert 'semantic' in model.loss_weighting.names
     else:
         assert model.semantic_head is None and 'semantic' not in model.loss_weighting.names

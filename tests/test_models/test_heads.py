@@ -50,7 +50,7 @@ def test_single_task_head_and_precomputed_features():
 def test_semantic_head():
     torch.manual_seed(0)
     cfg = dict(type='SemanticHead', in_channels=16, num_frames=3, hidden_channels=32,
-               num_blocks=2, dropout=0.1, embed_dim=32)
+               num_blocks=2, dropout=0.1, out_channels=32)
     head = MODELS.build(cfg).train()
     bev = torch.randn(2, 3, 16, 20, 28)
     out = head(bev)
@@ -82,7 +82,7 @@ def test_paper_config_parameter_counts():
         one = PyramidTaskHead(2)
         three = MultiTaskPyramidHead()
         four = MultiTaskPyramidHead(tasks=TASKS)
-        sem512, sem768 = SemanticHead(embed_dim=512), SemanticHead(embed_dim=768)
+        sem512, sem768 = SemanticHead(out_channels=512), SemanticHead(out_channels=768)
     assert num_params(one) == 20_584_690
     assert num_params(three) == 61_754_005
     assert num_params(four) == 82_338_695  # the authors' 4 heads (TGRIP_FACTS §3.10)

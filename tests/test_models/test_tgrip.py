@@ -37,9 +37,10 @@ def dead_parameters(model):
 
 
 def semantic_cfg(**overrides):
-    """Tiny config + semantic head, embed_dim taken from a teacher variable (as a user writes)."""
+    """Tiny config + semantic head, out_channels taken from a teacher variable (as a user
+    writes)."""
     return tiny_model_cfg(
-        semantic_head=dict(Config.fromfile(TINY_CFG).semantic_head, embed_dim=TEACHER_DIM),
+        semantic_head=dict(Config.fromfile(TINY_CFG).semantic_head, out_channels=TEACHER_DIM),
         **overrides)
 
 
@@ -258,7 +259,7 @@ def test_semantic_embed_dim_flows_from_the_teacher_config(tmp_path):
         "semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-B-16', "
         "pretrained=None, embed_dim=24)\n"
         "model = dict(bev_grid=_base_.bev_grid, semantic_head=dict(_base_.semantic_head, "
-        "embed_dim=semantic_teacher['embed_dim']))\n")
+        "out_channels=semantic_teacher['embed_dim']))\n")
     cfg = Config.fromfile(str(config))
     model = build(cfg)
     # one grid dict: the dataset's, read by the model
@@ -266,8 +267,8 @@ def test_semantic_embed_dim_flows_from_the_teacher_config(tmp_path):
     assert model.temporal.bev_size == (80, 80)
     assert model.semantic_head.out_layer.out_channels == cfg.semantic_teacher.embed_dim == 24
     assert 'semantic' in model.loss_weighting.names
-    cfg.model.semantic_head.embed_dim = None
-    with pytest.raises(ValueError, match='embed_dim'):
+    cfg.model.semantic_head.out_channels = None
+    with pytest.raises(ValueError, match='out_channels is not set'):
         MODELS.build(cfg.model)
     # the baseline drops the semantic loss but keeps every produced output's loss
     assert list(build(tiny_model_cfg()).head.losses) == ['segmentation', 'flow', 'centerness']

@@ -22,16 +22,16 @@ def test_plugin_config_builds_and_registers_the_teacher():
     teacher_cfg = cfg.semantic_teacher.to_dict()
     # _delete_ dropped the open_clip teacher's arguments
     assert teacher_cfg == dict(type='TimmImageTeacher', model_name='resnet18', pretrained=None,
-                               init_seed=0, embed_dim=512)
+                               init_seed=0)
     desc = describe_teacher(teacher_cfg)
     assert desc['embed_dim'] == 512 and desc['slug'].startswith('timm_resnet18')
-    assert cfg.model.semantic_head.embed_dim == desc['embed_dim']
+    assert cfg.model.semantic_head.out_channels == desc['embed_dim']
     load = [t for t in cfg.train_dataloader.dataset.pipeline if t['type'] == 'LoadSemanticTargets']
     assert len(load) == 1 and load[0]['teacher'] == teacher_cfg
     # everything else comes from the CLIP-B/16 long config
     base = resolve_semantic_refs(
         Config.fromfile(osp.join(REPO_ROOT, 'configs', 'tgrip_clipb16_long.py')))
-    assert base.model.semantic_head.embed_dim == 512  # the base's own teacher is untouched
+    assert base.model.semantic_head.out_channels == 512  # the base's own teacher is untouched
     assert cfg.model.bev_grid == base.model.bev_grid and cfg.load_from == base.load_from
 
     teacher = TEACHERS.build(dict(teacher_cfg, device='cpu', input_size=32))

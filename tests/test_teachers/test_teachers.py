@@ -36,7 +36,6 @@ def test_teacher_configs_name_models_and_widths_without_downloading(name):
     cfg = Config.fromfile(osp.join(TEACHER_CFGS, name))
     model, dim = PAPER_TEACHERS[name]
     assert cfg.semantic_teacher.model_name == model
-    assert cfg.semantic_teacher.embed_dim == dim
     assert cfg.semantic_cache.dtype == 'float16' and cfg.semantic_cache.root
     desc = describe_teacher(cfg.semantic_teacher.to_dict())  # open_clip tables only
     assert desc['embed_dim'] == dim

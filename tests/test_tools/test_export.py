@@ -29,7 +29,7 @@ def trained(tmp_path_factory):
     """A tiny TGRIP with a semantic head after one optimiser step, saved like the Runner does."""
     tmp = tmp_path_factory.mktemp('export')
     cfg = tiny_model_cfg(semantic_head=dict(Config.fromfile(TINY_CFG).semantic_head,
-                                            embed_dim=TEACHER_DIM))
+                                            out_channels=TEACHER_DIM))
     cfg.default_scope = 'tgrip'
     # training-only top-level settings the deploy config must not keep
     cfg.train_cfg = dict(type='EpochBasedTrainLoop', max_epochs=1)

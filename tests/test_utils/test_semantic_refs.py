@@ -21,16 +21,16 @@ def semantic_step(cfg):
 def test_cfg_options_reach_head_and_transform():
     cfg = Config.fromfile(osp.join(CONFIGS, 'tgrip_clipb16_long.py'))
     # as the files leave them: unset until a tool resolves them
-    assert cfg.model.semantic_head.get('embed_dim') is None
+    assert cfg.model.semantic_head.get('out_channels') is None
     assert semantic_step(cfg).get('teacher') is None
     cfg.merge_from_dict({'semantic_teacher.model_name': 'ViT-L-14',
-                         'semantic_teacher.embed_dim': 768,
                          'semantic_cache.root': 'elsewhere/cache'})
     resolve_semantic_refs(cfg)
     step = semantic_step(cfg)
-    assert cfg.model.semantic_head.embed_dim == 768 == step['embed_dim']
+    # the width follows the teacher's describe() (open_clip's ViT-L-14: 768)
+    assert cfg.model.semantic_head.out_channels == 768 == step['embed_dim']
     assert step['teacher'] == dict(type='OpenCLIPImageTeacher', model_name='ViT-L-14',
-                                   pretrained='openai', embed_dim=768)
+                                   pretrained='openai')
     assert step['cache_root'] == 'elsewhere/cache'
 
 
@@ -43,7 +43,7 @@ def test_child_config_rebinding_the_teacher():
     assert teacher['type'] == 'OpenCLIPTextTeacher' and teacher['model_name'] == 'ViT-B-16'
     short = resolve_semantic_refs(Config.fromfile(
         osp.join(CONFIGS, 'ablations', 'teacher', 'tgrip_siglip2b16_short.py')))
-    assert short.model.semantic_head.embed_dim == 768
+    assert short.model.semantic_head.out_channels == 768
     assert semantic_step(short)['teacher']['model_name'] == 'ViT-B-16-SigLIP2'
 
 
@@ -51,13 +51,13 @@ def test_explicit_values_are_kept_and_missing_ones_are_named():
     cfg = Config(dict(
         semantic_teacher=dict(type='OpenCLIPImageTeacher', model_name='m', embed_dim=16),
         semantic_cache=dict(root='r'),
-        model=dict(semantic_head=dict(type='SemanticHead', embed_dim=8)),
+        model=dict(semantic_head=dict(type='SemanticHead', out_channels=8)),
         train_dataloader=dict(dataset=dict(pipeline=[
             dict(type='LoadSemanticTargets', cache_root='mine'),
             dict(type='PackBEVInputs')]))))
     resolve_semantic_refs(cfg)
     step = semantic_step(cfg)
-    assert cfg.model.semantic_head.embed_dim == 8 and step['embed_dim'] == 8
+    assert cfg.model.semantic_head.out_channels == 8 and step['embed_dim'] == 8
     assert step['cache_root'] == 'mine' and step['teacher']['model_name'] == 'm'
 
     with pytest.raises(KeyError, match='semantic_teacher'):

@@ -177,7 +177,7 @@ class SemanticCache:
             raise TeacherMismatchError(
                 f'semantic cache {self.store_dir} holds {self.embed_dim}-d embeddings of '
                 f'{self.identity}, but {int(embed_dim)} was asked for (the semantic head\'s '
-                'embed_dim must be semantic_teacher["embed_dim"])')
+                'out_channels must be the width of semantic_teacher)')
 
     # -- properties -------------------------------------------------------------------------
     @property

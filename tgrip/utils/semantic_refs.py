@@ -6,13 +6,14 @@ when a file is read, so a child config or ``--cfg-options semantic_teacher.model
 re-binds the teacher would not reach copies made in a base file. Configs therefore leave three
 fields unset and every tool fills them from the top level after ``--cfg-options`` are merged:
 
-- ``model.semantic_head.embed_dim`` <- ``semantic_teacher['embed_dim']``;
+- ``model.semantic_head.out_channels`` <- the embedding width the teacher's ``describe()`` gives
+  (from its config alone: no weights are loaded), so teacher configs do not state it;
 - in every ``LoadSemanticTargets`` step (any pipeline): ``teacher`` <- ``semantic_teacher``,
   ``cache_root`` <- ``semantic_cache['root']``, ``embed_dim`` <- the head's width.
 
 Values a config sets explicitly are kept. A teacher is swapped by config alone: a child that
 re-binds ``semantic_teacher`` (``_base_ = [stage-2 recipe, teacher]``, see configs/ablations/),
-or ``--cfg-options semantic_teacher.embed_dim=768 semantic_cache.root=...`` on any tool.
+or ``--cfg-options semantic_teacher.model_name=ViT-L-14 semantic_cache.root=...`` on any tool.
 Hand-written: mmengine has no late-bound variables in its (non-lazy) config files.
 """
 from typing import Iterator
@@ -38,6 +39,12 @@ def _semantic_steps(node) -> Iterator[dict]:
             yield from _semantic_steps(value)
 
 
+def _teacher_width(teacher) -> int:
+    """The embedding width the teacher config describes (no weights are loaded)."""
+    from tgrip.teachers import describe_teacher  # here: tgrip.utils must not need the teachers
+    return int(describe_teacher(_plain(teacher))['embed_dim'])
+
+
 def resolve_semantic_refs(cfg):
     """Fill the unset teacher fields of ``cfg`` (an mmengine Config) in place; returns ``cfg``.
 
@@ -49,13 +56,13 @@ def resolve_semantic_refs(cfg):
     cache = cfg.get('semantic_cache')
     model = cfg.get('model') or {}
     head = model.get('semantic_head') if isinstance(model, dict) else None
-    if head is not None and head.get('embed_dim') is None:
-        if teacher is None or teacher.get('embed_dim') is None:
-            raise KeyError('model.semantic_head.embed_dim is not set and the config has no '
-                           'semantic_teacher.embed_dim to take it from (add a teacher config, '
-                           'e.g. configs/_base_/teachers/clip_b16.py, to _base_)')
-        head['embed_dim'] = int(teacher['embed_dim'])
-    width = head.get('embed_dim') if head is not None else None
+    if head is not None and head.get('out_channels') is None:
+        if teacher is None:
+            raise KeyError('model.semantic_head.out_channels is not set and the config has no '
+                           'semantic_teacher to take the width from (add a teacher config, e.g. '
+                           'configs/_base_/teachers/clip_b16.py, to _base_)')
+        head['out_channels'] = _teacher_width(teacher)
+    width = head.get('out_channels') if head is not None else None
     for step in _semantic_steps({k: cfg[k] for k in cfg.keys()}):
         if step.get('teacher') is None:
             if teacher is None:
@@ -68,6 +75,5 @@ def resolve_semantic_refs(cfg):
                                'semantic_cache.root')
             step['cache_root'] = cache['root']
         if step.get('embed_dim') is None:
-            step['embed_dim'] = width if width is not None else (
-                teacher.get('embed_dim') if teacher is not None else None)
+            step['embed_dim'] = width if width is not None else _teacher_width(step['teacher'])
     return cfg

@@ -5,11 +5,11 @@
 #     _base_ = ['./_base_/datasets/nus_bev_long.py', './_base_/models/tgrip.py', ...]
 #     model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel))
 #
-# Stage 2 (TGRIP proper) adds the semantic head (configs/_base_/stage2/): its embed_dim is left
-# unset and filled from the top-level `semantic_teacher` by every tool (late binding,
-# tgrip/utils/semantic_refs.py), so the teacher's width is never typed twice.
+# Stage 2 (TGRIP proper) adds the semantic head (configs/_base_/stage2/): its out_channels (the
+# teacher's width) is left unset and filled from the top-level `semantic_teacher`'s describe()
+# by every tool (late binding, tgrip/utils/semantic_refs.py), so the width is never typed.
 
-# Recipe of the semantic head (TGRIP_FACTS §3.9) and its loss, without embed_dim (see above).
+# Recipe of the semantic head (TGRIP_FACTS §3.9) and its loss, without out_channels (see above).
 semantic_head = dict(type='SemanticHead', in_channels=128, num_frames=3, hidden_channels=1024,
                      num_blocks=2, dropout=0.1, outer_residual=False,
                      loss_semantic=dict(type='SemanticCosineLoss'))

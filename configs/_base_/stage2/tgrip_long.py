@@ -7,9 +7,10 @@
 # (tools/export.py drops it).
 #
 # Late binding (tgrip/utils/semantic_refs.py, run by every tool after --cfg-options): the head's
-# embed_dim and the semantic-GT transform's teacher / cache_root / embed_dim are left unset here
-# and filled from the top-level `semantic_teacher` and `semantic_cache`, so a child config or a
-# --cfg-options that changes the teacher changes all of them.
+# out_channels and the semantic-GT transform's teacher / cache_root / embed_dim are left unset
+# here and filled from the top-level `semantic_teacher` (its width from the teacher's describe())
+# and `semantic_cache`, so a child config or a --cfg-options that changes the teacher changes all
+# of them.
 _base_ = ['../datasets/nus_bev_long.py', '../models/tgrip.py',
           '../schedules/onecycle_40e_finetune.py', '../default_runtime.py']
 

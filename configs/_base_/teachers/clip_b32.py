@@ -1,5 +1,4 @@
 # CLIP ViT-B/32 (OpenAI weights) image teacher, 512-d (the authors' current script). See
 # clip_b16.py for the weights and the two variables.
-semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-B-32', pretrained='openai',
-                        embed_dim=512)
+semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-B-32', pretrained='openai')
 semantic_cache = dict(root='data/nuscenes/semantic_cache', dtype='float16')

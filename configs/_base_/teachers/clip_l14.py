@@ -1,5 +1,4 @@
 # CLIP ViT-L/14 (OpenAI weights) image teacher, 768-d (the paper's best). See clip_b16.py for the
 # weights and the two variables.
-semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-L-14', pretrained='openai',
-                        embed_dim=768)
+semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-L-14', pretrained='openai')
 semantic_cache = dict(root='data/nuscenes/semantic_cache', dtype='float16')

@@ -2,5 +2,5 @@
 # on the Hugging Face hub; the authors' google/siglip2-base-patch16-224), 768-d. Its text tower
 # uses a Hugging Face tokenizer, which also needs the hub cache the first time. See clip_b16.py.
 semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-B-16-SigLIP2',
-                        pretrained='webli', embed_dim=768)
+                        pretrained='webli')
 semantic_cache = dict(root='data/nuscenes/semantic_cache', dtype='float16')

@@ -2,5 +2,5 @@
 # SEMANTICS. For tests, CI and the CPU demo only: it exercises the whole teacher pipeline offline
 # (crops, preprocessing, batching, cache, text prompts) in seconds; never report results with it.
 semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='tgrip-tiny-random',
-                        pretrained=None, init_seed=0, embed_dim=32)
+                        pretrained=None, init_seed=0)
 semantic_cache = dict(root='data/demo/semantic_cache', dtype='float16')

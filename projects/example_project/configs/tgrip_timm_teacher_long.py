@@ -17,4 +17,4 @@ custom_imports = dict(imports=['projects.example_project.timm_teacher'],
 # (tgrip/utils/semantic_refs.py). Its own store folder (the slug names the teacher) sits under
 # the base config's semantic_cache.root.
 semantic_teacher = dict(_delete_=True, type='TimmImageTeacher', model_name='resnet18',
-                        pretrained=None, init_seed=0, embed_dim=512)
+                        pretrained=None, init_seed=0)  # 512-d (timm's resnet18 features)

@@ -2,8 +2,8 @@
 
 Hand-written from the paper and TGRIP_FACTS §3.9. The T_in frames are collapsed into channels
 (no 3-D ops), fused by Conv1x1 (no bias) + BN + ReLU, refined by M residual blocks and projected
-by a Conv1x1 (with bias) to the teacher's embedding width. No output normalisation: the cosine
-loss normalises. Training only; the model drops it at inference.
+by a Conv1x1 (with bias) to the teacher's embedding width (``out_channels``). No output
+normalisation: the cosine loss normalises. Training only; the model drops it at inference.
 
 The authors wrap every residual block in a second, outer residual (x <- block(x) + x, where the
 block already adds its identity). The paper describes plain residual blocks, so the default here
@@ -40,8 +40,9 @@ class SemanticHead(BaseModule):
         hidden_channels (int): width of the fused map and residual blocks. Default 1024.
         num_blocks (int): M residual blocks. Default 2.
         dropout (float): Dropout2d inside each block. Default 0.1.
-        embed_dim (int): teacher embedding width C_CLIP (512 CLIP-B, 768 CLIP-L/14, SigLIP2);
-            required (configs leave it unset and the tools fill it from the teacher).
+        out_channels (int): the teacher's embedding width C_CLIP (512 CLIP-B, 768 CLIP-L/14,
+            SigLIP2); required (configs leave it unset and the tools fill it from the teacher's
+            ``describe()``, tgrip/utils/semantic_refs.py).
         outer_residual (bool): the authors' extra per-block residual. Default False.
         norm_cfg (dict): default BN.
         loss_semantic (dict): the loss of the predicted against the teacher embeddings.
@@ -54,24 +55,25 @@ class SemanticHead(BaseModule):
                  hidden_channels: int = 1024,
                  num_blocks: int = 2,
                  dropout: float = 0.1,
-                 embed_dim: Optional[int] = None,
+                 out_channels: Optional[int] = None,
                  outer_residual: bool = False,
                  norm_cfg: dict = dict(type='BN'),
                  loss_semantic: dict = dict(type='SemanticCosineLoss'),
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
-        if embed_dim is None:
-            raise ValueError('SemanticHead: embed_dim is not set; take it from the teacher '
-                             'config, e.g. embed_dim=semantic_teacher["embed_dim"]')
+        if out_channels is None:
+            raise ValueError('SemanticHead: out_channels is not set; it is the teacher\'s '
+                             'embedding width (the tools fill it from semantic_teacher, see '
+                             'tgrip.utils.resolve_semantic_refs)')
         self.in_channels = in_channels
         self.num_frames = num_frames
-        self.embed_dim = embed_dim
+        self.out_channels = out_channels
         self.outer_residual = outer_residual
         self.in_layer = ConvModule(in_channels * num_frames, hidden_channels, 1,
                                    norm_cfg=norm_cfg)
         self.blocks = nn.ModuleList(
             SemanticResBlock(hidden_channels, dropout, norm_cfg) for _ in range(num_blocks))
-        self.out_layer = nn.Conv2d(hidden_channels, embed_dim, 1)
+        self.out_layer = nn.Conv2d(hidden_channels, out_channels, 1)
         self.loss_semantic = MODELS.build(copy.deepcopy(dict(loss_semantic)))
 
     @property
@@ -84,7 +86,7 @@ class SemanticHead(BaseModule):
             bev (Tensor): (B, T_in, C, H, W) temporal-module output.
 
         Returns:
-            Tensor: (B, embed_dim, H, W) predicted embeddings of the present frame.
+            Tensor: (B, out_channels, H, W) predicted embeddings of the present frame.
         """
         b, t, c, h, w = bev.shape
         if (t, c) != (self.num_frames, self.in_channels):
@@ -101,7 +103,7 @@ class SemanticHead(BaseModule):
         Args:
             bev (Tensor): (B, T_in, C, H, W) temporal-module output.
             data_samples (Sequence[BEVDataSample]): B samples with ``gt_semantic_index``
-                (H, W) rows of ``gt_semantic_table`` (K_b + 1, embed_dim), 0 = background, and
+                (H, W) rows of ``gt_semantic_table`` (K_b + 1, out_channels), 0 = background, and
                 optionally ``gt_semantic_ignore`` (H, W) bool (vehicle cells without an
                 embedding, left out of the loss; all samples or none carry it).
 
@@ -120,7 +122,7 @@ class SemanticHead(BaseModule):
             shapes = [tuple(t.shape) for t in tables]
             raise ValueError(f'SemanticHead: gt_semantic_table shapes {shapes} do not match the '
                              f'head width {dim}: the semantic cache and '
-                             'semantic_head.embed_dim must come from the same teacher')
+                             'semantic_head.out_channels must come from the same teacher')
         # tables of different K are zero-padded to one (B, K_max+1, D) tensor; padded rows are
         # never indexed (and zero rows are excluded by the loss anyway)
         table = pred.new_zeros((len(tables), max(t.shape[0] for t in tables), dim))
