@@ -26,8 +26,8 @@ CONFIGS = sorted(p for p in glob.glob(osp.join(CONFIG_DIR, '**', '*.py'), recurs
                  if f'{osp.sep}_base_{osp.sep}' not in p)
 IDS = [osp.relpath(p, CONFIG_DIR) for p in CONFIGS]
 PAPER = [p for p in CONFIGS if f'{osp.sep}demo{osp.sep}' not in p]
-SHORT_GRID = dict(xbound=(-15.0, 15.0, 0.15), ybound=(-15.0, 15.0, 0.15), zbound=(-10.0, 10.0, 20.0))
-LONG_GRID = dict(xbound=(-50.0, 50.0, 0.5), ybound=(-50.0, 50.0, 0.5), zbound=(-10.0, 10.0, 20.0))
+SHORT_GRID = dict(xbound=(-15.0, 15.0, 0.15), ybound=(-15.0, 15.0, 0.15))
+LONG_GRID = dict(xbound=(-50.0, 50.0, 0.5), ybound=(-50.0, 50.0, 0.5))
 
 # One row per row of the paper's Tables I-III (long and short range): the config of each.
 PAPER_ROWS = {
@@ -60,7 +60,7 @@ def expected_teacher(path):
 
 
 def grid_key(grid):
-    return {k: tuple(float(v) for v in grid[k]) for k in ('xbound', 'ybound', 'zbound')}
+    return {k: tuple(float(v) for v in grid[k]) for k in ('xbound', 'ybound')}
 
 
 def pipeline_types(pipeline):
@@ -87,10 +87,11 @@ def tiny_swap(cfg):
     model = tiny.model
     model.bev_grid = cfg.model.bev_grid
     model.postprocess = cfg.model.postprocess
-    model.losses = cfg.model.losses
+    model.head.losses = cfg.model.head.losses
     if is_stage2(cfg):
         model.semantic_head = dict(tiny.semantic_head,
-                                   embed_dim=cfg.model.semantic_head.embed_dim)
+                                   out_channels=cfg.model.semantic_head.out_channels,
+                                   loss_semantic=cfg.model.semantic_head.loss_semantic)
     return model
 
 
@@ -139,17 +140,16 @@ def test_config_is_consistent_and_builds(path):
     hooks = [h['type'] for h in cfg.get('custom_hooks', [])]
     if is_stage2(cfg):
         teacher = cfg.semantic_teacher
-        dim = teacher['embed_dim']
+        # the teacher config describes itself with its width (no weights are loaded)
+        from tgrip.teachers import describe_teacher
+        dim = describe_teacher(teacher)['embed_dim']
         # head width = teacher width = the semantic-GT transform's width and teacher
-        assert cfg.model.semantic_head.embed_dim == dim
+        assert cfg.model.semantic_head.out_channels == dim
         i = train_types.index('LoadSemanticTargets')
         assert train_types[i - 1] == 'GenerateBEVTargets'
         sem = cfg.train_dataloader.dataset.pipeline[i]
         assert sem['teacher'] == teacher and sem['embed_dim'] == dim
         assert sem['cache_root'] == cfg.semantic_cache['root']
-        # the teacher config describes itself with that width (no weights are loaded)
-        from tgrip.teachers import describe_teacher
-        assert describe_teacher(teacher)['embed_dim'] == dim
         if f'{osp.sep}demo{osp.sep}' not in path:
             assert (teacher['type'], teacher['model_name'], dim) == expected_teacher(path)
         if is_official(path):
@@ -183,10 +183,10 @@ def test_config_is_consistent_and_builds(path):
     assert h == round((xb[1] - xb[0]) / xb[2])
     assert model.postprocess_cfg['nms_kernel'] == kernel
     if is_stage2(cfg):
-        assert model.semantic_head.out_layer.out_channels == cfg.semantic_teacher['embed_dim']
-        assert 'semantic' in model.losses
+        assert model.semantic_head.out_layer.out_channels == dim
+        assert 'semantic' in model.loss_weighting.names
     else:
-        assert model.semantic_head is None and 'semantic' not in model.losses
+        assert model.semantic_head is None and 'semantic' not in model.loss_weighting.names
 
 
 @pytest.mark.parametrize('path', PAPER, ids=[osp.relpath(p, CONFIG_DIR) for p in PAPER])

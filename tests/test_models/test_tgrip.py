@@ -37,9 +37,10 @@ def dead_parameters(model):
 
 
 def semantic_cfg(**overrides):
-    """Tiny config + semantic head, embed_dim taken from a teacher variable (as a user writes)."""
+    """Tiny config + semantic head, out_channels taken from a teacher variable (as a user
+    writes)."""
     return tiny_model_cfg(
-        semantic_head=dict(Config.fromfile(TINY_CFG).semantic_head, embed_dim=TEACHER_DIM),
+        semantic_head=dict(Config.fromfile(TINY_CFG).semantic_head, out_channels=TEACHER_DIM),
         **overrides)
 
 
@@ -238,8 +239,7 @@ def test_no_hardcoded_cuda_in_the_package():
 
 # --------------------------------------------------------------------------- configuration
 def test_bev_grid_is_one_dict_shared_with_the_model():
-    cfg = tiny_model_cfg(bev_grid=dict(xbound=(-12, 12, 1.0), ybound=(-16, 16, 1.0),
-                                       zbound=(-10, 10, 20)))
+    cfg = tiny_model_cfg(bev_grid=dict(xbound=(-12, 12, 1.0), ybound=(-16, 16, 1.0)))
     model = build(cfg)
     assert model.bev_encoder.bev_shape == (24, 32) and model.temporal.bev_size == (24, 32)
     cfg.model.bev_grid = None
@@ -247,7 +247,7 @@ def test_bev_grid_is_one_dict_shared_with_the_model():
         MODELS.build(cfg.model)
     cfg = tiny_model_cfg()
     cfg.model.temporal.bev_size = (80, 80)
-    with pytest.raises(ValueError, match='does not match the grid'):
+    with pytest.raises(ValueError, match='temporal.bev_size is set.*leave it unset'):
         MODELS.build(cfg.model)
 
 
@@ -259,21 +259,21 @@ def test_semantic_embed_dim_flows_from_the_teacher_config(tmp_path):
         "semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-B-16', "
         "pretrained=None, embed_dim=24)\n"
         "model = dict(bev_grid=_base_.bev_grid, semantic_head=dict(_base_.semantic_head, "
-        "embed_dim=semantic_teacher['embed_dim']))\n")
+        "out_channels=semantic_teacher['embed_dim']))\n")
     cfg = Config.fromfile(str(config))
     model = build(cfg)
     # one grid dict: the dataset's, read by the model
     assert cfg.model.bev_grid == cfg.train_dataloader.dataset.bev_grid == cfg.bev_grid
     assert model.temporal.bev_size == (80, 80)
     assert model.semantic_head.out_layer.out_channels == cfg.semantic_teacher.embed_dim == 24
-    assert 'semantic' in model.losses
-    cfg.model.semantic_head.embed_dim = None
-    with pytest.raises(ValueError, match='embed_dim'):
+    assert 'semantic' in model.loss_weighting.names
+    cfg.model.semantic_head.out_channels = None
+    with pytest.raises(ValueError, match='out_channels is not set'):
         MODELS.build(cfg.model)
     # the baseline drops the semantic loss but keeps every produced output's loss
-    assert list(build(tiny_model_cfg()).losses) == ['segmentation', 'flow', 'centerness']
+    assert list(build(tiny_model_cfg()).head.losses) == ['segmentation', 'flow', 'centerness']
     bad = tiny_model_cfg()
-    bad.model.losses.pop('flow')
+    bad.model.head.losses.pop('flow')
     with pytest.raises(ValueError, match=r"\['flow'\] have no loss"):
         MODELS.build(bad.model)
 
