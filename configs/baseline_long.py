@@ -1,7 +1,7 @@
 # Stage 1 / the baseline ("Baseline - BEVPredFormer", the ✗ rows of Tables I-III), long range
 # (±50 m at 0.5 m, 200 x 200 cells): the TGRIP network without the semantic head.
 #
-# Recipe (paper §IV, TGRIP_FACTS §7): AdamW wd 1e-7, OneCycle max lr 3e-4 from max/3 with 5 %
+# Recipe (paper §IV, docs/authors_model.md): AdamW wd 1e-7, OneCycle max lr 3e-4 from max/3 with 5 %
 # warm-up and linear decay to max/60, 70 epochs, gradient-norm clip 5, effective batch 16 =
 # 2 per GPU x 8 GPUs:
 #     bash tools/dist_train.sh configs/baseline_long.py 8

@@ -96,7 +96,7 @@ def test_single_box_position(grid, x, y):
 
 @pytest.mark.parametrize('grid, lo, hi', [(LONG, 1.25, 1.55), (SHORT, 1.05, 1.18)])
 def test_drawn_area_inflation(grid, lo, hi):
-    # TGRIP_FACTS §12.1: rounding + inclusive fill draws ~half a cell more on every side
+    # The authors' GT: rounding + inclusive fill draws ~half a cell more on every side
     # (1.32-1.37x at 0.5 m, 1.09-1.14x at 0.15 m over nuScenes' mix of vehicle sizes).
     rng = np.random.default_rng(0)
     span = 0.8 * grid['xbound'][1]
@@ -351,7 +351,7 @@ def test_yaw_only_ignores_pitch_and_roll():
 
 
 def _literal_reference(frames, present, grid, aug, sigma=3.0):
-    """The authors' recipe written out literally and slowly (TGRIP_FACTS §1.7): per object, draw in
+    """The authors' recipe, literally and slowly (docs/authors_model.md): per object, draw in
     the (x -> column, y -> row) image, offsets / centerness in that image, transpose + flip at the
     end, flow on the final maps with a loop per instance."""
     from pyquaternion import Quaternion

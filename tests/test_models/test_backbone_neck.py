@@ -66,7 +66,7 @@ def test_l2_stride32_stage_never_built(monkeypatch):
     with torch.device('meta'):
         full = timm.create_model('efficientvit_l2', pretrained=False)
     stage3, head = num_params(full.stages[3]), num_params(full.head)
-    assert stage3 == 41_425_920  # TGRIP_FACTS §3.10
+    assert stage3 == 41_425_920  # docs/authors_model.md §5
     assert num_params(backbone) == num_params(full) - stage3 - head == 7_664_288
 
     feats = backbone(torch.randn(1, 3, 32, 64))
@@ -136,7 +136,7 @@ def test_neck_shapes_odd_sizes_and_params():
     assert out.shape == (2, 16, 9, 17)
     with pytest.raises(ValueError):
         neck([torch.randn(2, 8, 16, 16), torch.randn(2, 12, 4, 4)])  # x2 does not reach 16
-    assert num_params(AGPNeck()) == 606_336  # TGRIP_FACTS §3.3
+    assert num_params(AGPNeck()) == 606_336  # the authors' neck (docs/authors_model.md §5)
 
 
 def test_determinism():

@@ -85,5 +85,5 @@ def test_paper_config_parameter_counts():
         sem512, sem768 = SemanticHead(out_channels=512), SemanticHead(out_channels=768)
     assert num_params(one) == 20_584_690
     assert num_params(three) == 61_754_005
-    assert num_params(four) == 82_338_695  # the authors' 4 heads (TGRIP_FACTS §3.10)
+    assert num_params(four) == 82_338_695  # the authors' 4 heads (docs/authors_model.md §5)
     assert num_params(sem512) == 38_676_992 and num_params(sem768) == 38_939_392

@@ -62,4 +62,4 @@ def test_paper_config_parameter_count():
         module = PyramidPredictor()
     assert (module.in_channels, module.out_channels, module.in_frames, module.out_frames) == (
         128, 64, 3, 6)
-    assert num_params(module) == 20_547_696  # the authors' STconv (TGRIP_FACTS §3.8)
+    assert num_params(module) == 20_547_696  # the authors' STconv, one per task head

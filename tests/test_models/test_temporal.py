@@ -139,4 +139,4 @@ def test_motion_module_formula_without_transpose():
 def test_paper_config_parameter_count():
     with torch.device('meta'):  # counting only: no memory, no init
         module = PredFormerTemporal(in_channels=128, bev_size=(200, 200))
-    assert num_params(module) == 9_851_261  # TGRIP_FACTS §3.7 / §3.10
+    assert num_params(module) == 9_851_261  # as theirs (docs/authors_model.md §5)

@@ -5,13 +5,13 @@ the present ego frame (x forward, y left, z up), e.g. the long range ``xbound=(-
 the short range ``xbound=(-15, 15, 0.15)``. The grid is 2-D: the heights the BEV encoder samples
 are its own ``pillar_heights``.
 
-Final layout (DESIGN.md §6): ``H = (x_max - x_min) / res_x`` rows, ``W = (y_max - y_min) / res_y``
+Final layout: ``H = (x_max - x_min) / res_x`` rows, ``W = (y_max - y_min) / res_y``
 columns; row 0 = front (+x), column 0 = left (+y). Cell (r, c) *samples* the metric point
 
     x = x_max - res_x * (r + 1),    y = y_max - res_y * (c + 1)
 
 i.e. cell *corners*, not centres (long range: x = 49.5 - 0.5 r, so the ego origin is cell (99, 99)).
-This is the LSS / FIERY / TGRIP ground-truth convention (TGRIP_FACTS §1.6, §12.2); the model puts
+This is the LSS / FIERY / TGRIP ground-truth convention (docs/authors_model.md §1); the model puts
 its BEV reference points on these same sample points (:func:`bev_sample_points`).
 
 "Continuous cell coordinates" (row, col) are the real-valued version of (r, c) above, so a metric

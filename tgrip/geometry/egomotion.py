@@ -11,7 +11,7 @@ Pose vectors are (tx, ty, tz, rx, ry, rz): metres and radians, with the rotation
 (rotate about z first, then y, then x, all about the fixed axes), so
 ``rx = atan2(-R[1,2], R[2,2])``, ``ry = atan2(R[0,2], sqrt(R[1,2]^2 + R[2,2]^2))``,
 ``rz = atan2(-R[0,1], R[0,0])``. For a yaw-only motion rz is the yaw and rx = ry = 0. This is the
-decomposition FIERY and TGRIP use for their 6 ego-motion input channels (TGRIP_FACTS §1.5).
+decomposition FIERY and TGRIP use for their 6 ego-motion input channels (docs/authors_model.md §2).
 """
 import numpy as np
 

@@ -1,6 +1,6 @@
 """Footprint-polygon rasterisation matching the LSS / FIERY / TGRIP ground truth (numpy + OpenCV).
 
-Why this exact recipe (TGRIP_FACTS §1.7, §12): IoU / VPQ are only comparable with published numbers
+Why this exact recipe (docs/authors_model.md): IoU / VPQ are only comparable with published numbers
 if our masks equal the authors' masks. Their GT
 
 1. converts each footprint corner (x, y) to continuous *raster* coordinates

@@ -1,6 +1,6 @@
 """TGRIP: camera-only BEV instance prediction with an auxiliary semantic (teacher) head.
 
-Data flow (DESIGN.md §4; shapes for B windows of T_in input frames, N cameras):
+Data flow (shapes for B windows of T_in input frames, N cameras):
 
     imgs (B, T_in, N, 3, H_img, W_img) --backbone--> strides 8/16 --neck--> (B·T_in·N, C, H_f,
     W_f)

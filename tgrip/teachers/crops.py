@@ -1,6 +1,6 @@
 """Which camera sees a vehicle best, its 2D box, and the square crop handed to a teacher.
 
-Hand-written from the rule in TGRIP_FACTS §2.1 (numpy / PIL only):
+Hand-written from the authors' rule (docs/authors_model.md §4; numpy / PIL only):
 
 - the 8 corners of the annotated 3D box are moved global -> ego(camera timestamp) -> camera and
   projected with the intrinsics;

@@ -18,7 +18,7 @@ class FusedTeacher(OpenCLIPTeacher):
     ``v`` is the open_clip image embedding of the annotation's crop, ``t`` the text embedding of
     its category prompt, both from the *same* open_clip model (one set of weights, image and text
     towers). Each is normalised first so that neither dominates (the authors' disabled fusion
-    averaged a unit visual vector with an unnormalised text vector, TGRIP_FACTS §2.4); the mean
+    averaged a unit visual vector with an unnormalised text vector); the mean
     is then normalised again so the cached vectors are unit-norm like every other teacher's.
 
     Args:

@@ -1,7 +1,7 @@
 """Text prompts of the text-class cue and of the ``text`` background policy.
 
 One prompt per nuScenes vehicle category, "a photo of a <noun>" (the CLIP zero-shot template; the
-authors' map, TGRIP_FACTS §2.4, with "an ambulance" for the article). Both bus categories share
+authors' map, with "an ambulance" for the article). Both bus categories share
 "a photo of a bus"; the emergency classes get their own nouns (the authors' map has them too,
 although their dataset code drops emergency vehicles). The background sentence is the authors'.
 A config can pass its own ``prompts`` dict to the text / fused teachers; it is part of their

@@ -1,4 +1,4 @@
-# TGRIP at the paper's hyperparameters (long range; TGRIP_FACTS §3). Baseline: no semantic head.
+# TGRIP at the paper's hyperparameters (long range, the authors' model). Baseline: no semantic head.
 #
 # The BEV grid and the centre-NMS window are the range's (the dataset base). A top-level config
 # combines this file with a dataset base and passes both on (nothing here knows the range):
@@ -9,7 +9,7 @@
 # teacher's width) is left unset and filled from the top-level `semantic_teacher`'s describe()
 # by every tool (late binding, tgrip/utils/semantic_refs.py), so the width is never typed.
 
-# Recipe of the semantic head (TGRIP_FACTS §3.9) and its loss, without out_channels (see above).
+# Recipe of the semantic head (the authors') and its loss, without out_channels (see above).
 semantic_head = dict(type='SemanticHead', in_channels=128, num_frames=3, hidden_channels=1024,
                      num_blocks=2, dropout=0.1, outer_residual=False,
                      loss_semantic=dict(type='SemanticCosineLoss'))

@@ -1,6 +1,6 @@
 """BEV ground truth of a window: segmentation, instance ids, centerness, offsets, backward flow.
 
-Reproduces the TGRIP authors' GT (TGRIP_FACTS §1.7, §12; METRICS.md §3) so IoU / VPQ stay
+Reproduces the TGRIP authors' GT (docs/authors_model.md §3) so IoU / VPQ stay
 comparable: every vehicle footprint of every output frame is moved into the *present* ego frame
 (yaw-only pose by default), rasterised with :func:`tgrip.geometry.rasterize_footprints` (rounded
 corners, OpenCV convex fill in the x-column / y-row image, then transpose + flip), later
@@ -39,7 +39,7 @@ def _ann_array(ann, key, size, sample_token):
 class GenerateBEVTargets(BaseTransform):
     """Render the BEV targets of the T_out output frames of a window in the present ego frame.
 
-    Conventions (DESIGN.md §6): final layout (H, W) with row 0 = front (+x), column 0 = left (+y),
+    Conventions: final layout (H, W) with row 0 = front (+x), column 0 = left (+y),
     cell (r, c) sampling x = x_max - res_x (r + 1), y = y_max - res_y (c + 1). Instance ids are
     assigned per window in first-seen order (frames in order, annotations in order) to every kept
     annotation, drawn or not (so ids need not be contiguous in the maps), 0 = background.

@@ -1,6 +1,6 @@
 """The semantic-GT transform: compact teacher targets of the present frame (paper Algorithm 1).
 
-Hand-written (DESIGN §5, TGRIP_FACTS §2.3 / §2.5). Algorithm 1 paints each instance's teacher
+Hand-written (docs/authors_model.md §4). Algorithm 1 paints each instance's teacher
 embedding on its BEV cells, 0 elsewhere. The dense (C, H, W) map is never built here (512 x 200 x
 200 fp32 is 80 MB per sample); instead an index map into a small per-sample table is emitted and
 the loss gathers on the device.
@@ -35,7 +35,7 @@ class LoadSemanticTargets(BaseTransform):
       zero-norm rows, so background cells are not supervised.
     - ``background='text'`` (the authors): the teacher's normalised text embedding of
       "Empty background with no objects", stored in the cache at build time by the same model
-      (the authors took it from another CLIP and did not normalise it; TGRIP_FACTS §2.5).
+      (the authors took it from another CLIP and did not normalise it).
 
     A drawn vehicle without an embedding (visibility below the cache's threshold, seen by no
     camera, or an annotation the cache does not hold):

@@ -30,7 +30,7 @@ class StageCheckpointHook(Hook):
     without the training-only parts (:data:`tgrip.models.tgrip.TRAINING_ONLY_PREFIXES`: semantic
     head, learned loss weights), no optimizer or scheduler state. So the next stage
     starts with fresh loss weights and a fresh semantic head and restarts its optimizer and
-    schedule, as the authors do (TGRIP_FACTS §7). It is written atomically (never half-written).
+    schedule, as the authors do. It is written atomically (never half-written).
 
     Args:
         filename (str): name in the work dir. Default ``'stage1.pth'``.

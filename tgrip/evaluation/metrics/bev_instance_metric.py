@@ -1,6 +1,6 @@
 """BEV vehicle IoU and video panoptic quality (VPQ) over the present + future frames.
 
-Hand-written from reference/METRICS.md (FIERY / PowerBEV / TGRIP protocol): mmengine ships the
+Hand-written from docs/metrics.md (FIERY / PowerBEV / TGRIP protocol): mmengine ships the
 ``BaseMetric`` contract but no BEV IoU / VPQ. Both are *pooled* ratios, as in the references:
 TP / FP / FN (and the VPQ IoU sum) are summed over every evaluated frame of every window and
 the ratio is taken once at the end (not a mean of per-frame or per-window scores).

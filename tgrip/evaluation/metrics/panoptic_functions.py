@@ -1,6 +1,6 @@
 """Pure functions behind ``BEVInstanceMetric``: per-window sums for the vehicle IoU and VPQ.
 
-Hand-written from reference/METRICS.md §1-§2 (FIERY's temporally consistent ``PanopticMetric``
+Hand-written from docs/metrics.md (FIERY's temporally consistent ``PanopticMetric``
 and the pooled ``IntersectionOverUnion``, identical in FIERY, PowerBEV and TGRIP); no library
 ships video panoptic quality with FIERY's id-switch rule. Everything returns small per-frame sums
 so that the metric can pool them over the whole set, as the references do.
@@ -116,7 +116,7 @@ def semantic_window_stats(pred_segmentation: Tensor,
     """Per-frame TP / FP / FN of one class.
 
     GT cells labelled neither 0 (background) nor ``class_id`` (e.g. 255) are left out of all
-    counts (the references never see such labels; METRICS.md §1 notes they disagree on them).
+    counts (the references never see such labels; they disagree on them, docs/metrics.md).
 
     Args:
         pred_segmentation (Tensor): (T, H, W) predicted class map (argmax).

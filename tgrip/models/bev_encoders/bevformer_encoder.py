@@ -1,13 +1,13 @@
 """BEVFormer-style camera -> BEV encoder (hand-written; no compiled ops).
 
-Structure (STYLE.md §2): encoder -> :class:`BEVFormerLayer` x L -> {:class:`TemporalSelfAttention`,
+Structure (BEVFormer's): encoder -> :class:`BEVFormerLayer` x L -> {:class:`TemporalSelfAttention`,
 :class:`SpatialCrossAttention` -> :class:`tgrip.models.layers.MSDeformAttn3D`} -> FFN. Deformable
 attention is our own pure-PyTorch implementation (:mod:`tgrip.models.layers.ms_deform_attn`)
 because no library ships one usable on CPU without compiled mmcv.
 
 Grid and temporal design (the choice, documented)
-    All T BEV maps live in ONE grid: the present, augmented BEV frame of the window (DESIGN.md §4,
-    like the authors). Cell (r, c) of every frame describes the same physical place, the
+    All T BEV maps live in ONE grid: the present, augmented BEV frame of the window (like
+    the authors). Cell (r, c) of every frame describes the same physical place, the
     present-ego point A·v, where v is the cell's sample point in the augmented frame and
     ``A = bev_aug`` (aug2ego). Ego-motion therefore enters *geometrically*: frame t's pillars are
     carried into ego(t) before they are projected into frame t's cameras,
@@ -31,7 +31,7 @@ Pixel convention
     w > eps and its normalised location lies in [0, 1]^2.
 
 Reference points
-    The metric sample point of cell (r, c) is the GT's own sample point (DESIGN.md §6):
+    The metric sample point of cell (r, c) is the GT's own sample point (docs/authors_model.md §1):
     x = x_max - res_x (r + 1), y = y_max - res_y (c + 1) (:func:`tgrip.geometry.bev_sample_points`),
     not the cell centre, so queries and targets describe the same place. Pillars stack
     ``pillar_heights`` (ego z, metres) on each (the grid itself is 2-D).

@@ -1,6 +1,6 @@
 """All pyramid prediction tasks of TGRIP in one module.
 
-Hand-written. The authors run one independent pyramid per task (four; TGRIP_FACTS §3.8, while the
+Hand-written. The authors run one independent pyramid per task (four, while the
 paper speaks of a "dual pyramid"): that is the default here. ``shared_pyramid=True`` runs one
 pyramid and gives every task its own ConvNormAct + Conv1x1 output head (saves one pyramid,
 20.5 M parameters at the paper config, per extra task).

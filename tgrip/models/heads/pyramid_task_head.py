@@ -1,6 +1,6 @@
 """One prediction task (segmentation, flow, centerness, offsets) on top of a pyramid predictor.
 
-Hand-written from TGRIP_FACTS §3.8: per output frame, ConvNormAct(feat -> feat, 3x3, no bias,
+Hand-written (the authors' design): per output frame, ConvNormAct(feat -> feat, 3x3, no bias,
 InstanceNorm, ReLU) and a Conv1x1 to the task's channels, optionally followed by a sigmoid
 (centerness: the head returns probabilities in [0, 1], and the loss must not apply one again).
 """

@@ -1,6 +1,6 @@
 """Auxiliary semantic head (paper §III-C): BEV features -> per-cell teacher embedding, t = 0.
 
-Hand-written from the paper and TGRIP_FACTS §3.9. The T_in frames are collapsed into channels
+Hand-written from the paper and the authors' design. The T_in frames are collapsed into channels
 (no 3-D ops), fused by Conv1x1 (no bias) + BN + ReLU, refined by M residual blocks and projected
 by a Conv1x1 (with bias) to the teacher's embedding width (``out_channels``). No output
 normalisation: the cosine loss normalises. Training only; the model drops it at inference.

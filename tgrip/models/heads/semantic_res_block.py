@@ -1,6 +1,6 @@
 """Residual block of the semantic head (paper §III-C): Conv-BN-ReLU-Dropout-Conv-BN + identity.
 
-Hand-written from the paper and TGRIP_FACTS §3.9.
+Hand-written from the paper and the authors' design.
 """
 from typing import Optional
 

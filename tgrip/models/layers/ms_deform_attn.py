@@ -3,7 +3,7 @@
 Hand-written in pure PyTorch on top of ``F.grid_sample``. No installable library ships a
 deformable attention that runs on CPU without compiled extensions: mmcv's own "PyTorch fallback"
 lives in ``mmcv.ops.multi_scale_deform_attn``, whose import loads the compiled ``mmcv._ext`` and
-therefore fails under mmcv-lite (DESIGN.md §3). When full mmcv *is* installed and the tensors are
+therefore fails under mmcv-lite (our dependency). When full mmcv *is* installed and the tensors are
 on CUDA, :func:`ms_deform_attn` dispatches to mmcv's compiled kernel (guarded import, never
 required).
 

@@ -1,6 +1,6 @@
 """MSE between the (already sigmoid) centerness output and the Gaussian centre heatmap.
 
-Hand-written from TGRIP_FACTS §4 (the authors' ``SpatialLoss(norm=2)`` over all cells and frames,
+Hand-written (docs/authors_model.md; the authors' ``SpatialLoss(norm=2)`` over all cells and frames,
 no discount).
 """
 from typing import Optional

@@ -1,6 +1,6 @@
 """Smooth-L1 loss on the backward (centripetal) flow, over labelled cells only.
 
-Hand-written from TGRIP_FACTS §4 (the authors' ``SpatialLoss(norm=1.5)``: smooth-L1 with
+Hand-written (docs/authors_model.md; the authors' ``SpatialLoss(norm=1.5)``: smooth-L1 with
 beta = 1 in cell units, averaged over the elements whose target is not the ignore value).
 """
 from typing import Optional

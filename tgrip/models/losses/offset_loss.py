@@ -1,6 +1,6 @@
 """L1 loss on the centre offsets inside instances (the authors' auxiliary offsets head).
 
-Hand-written from TGRIP_FACTS §4 (``SpatialLoss(norm=1, ignore 255)``). Optional: the paper does
+Hand-written (docs/authors_model.md; ``SpatialLoss(norm=1, ignore 255)``). Optional: the paper does
 not mention it and the post-processing does not use the offsets.
 """
 from typing import Optional

@@ -1,6 +1,6 @@
 """Top-k, future-discounted, class-weighted cross-entropy on the BEV segmentation.
 
-Hand-written from TGRIP_FACTS §4 (the FIERY / PowerBEV ``SegmentationLoss`` semantics the
+Hand-written (docs/authors_model.md; the FIERY / PowerBEV ``SegmentationLoss`` semantics the
 authors use); no library ships this exact reduction.
 """
 from typing import Optional, Sequence

@@ -1,6 +1,6 @@
 """Cosine loss between the semantic head and the teacher's per-cell embedding target.
 
-Hand-written (TGRIP_FACTS §4, §10.3; DESIGN §5). The target arrives compactly: an index map
+Hand-written (docs/authors_model.md §4, §6). The target arrives compactly: an index map
 (B, H, W) into a per-sample embedding table (B, K+1, C) whose row 0 is the background row (zero
 or a background text embedding, chosen by the semantic-GT transform). The dense (B, C, H, W)
 target is never materialised: cosines are gathered on the prediction's device, per (cell, row).

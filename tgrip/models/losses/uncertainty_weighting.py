@@ -1,6 +1,6 @@
 """Learned homoscedastic-uncertainty weighting of the task losses (Kendall et al., 2018).
 
-Hand-written from TGRIP_FACTS §4: L = (1/K) Σ_k [0.5·exp(−s_k)·L_k + 0.5·s_k], s_k learned
+Hand-written (the authors' weighting): L = (1/K) Σ_k [0.5·exp(−s_k)·L_k + 0.5·s_k], s_k learned
 and initialised to 0. The result is split into mmengine loss keys so that their sum is exactly that
 formula, while the raw losses and weights are logged under keys without 'loss' (mmengine's
 ``parse_losses`` sums only keys containing 'loss'; FIERY's ``*_uncertainty`` names would be

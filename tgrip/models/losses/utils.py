@@ -1,6 +1,6 @@
 """Shared helpers of the BEV losses: shape checks, per-frame discount, masked means.
 
-Hand-written (FIERY / PowerBEV / TGRIP conventions, TGRIP_FACTS §4); pure functions on the
+Hand-written (FIERY / PowerBEV / TGRIP conventions, docs/authors_model.md); pure functions on the
 inputs' device.
 """
 from typing import Optional

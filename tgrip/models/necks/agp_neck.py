@@ -1,6 +1,6 @@
 """AGP-style neck: fuse the stride-8 and stride-16 backbone maps into one stride-8 map.
 
-Hand-written from TGRIP_FACTS §3.3 (the layer recipe, not the authors' code): every input is
+Hand-written from the authors' layer recipe (not their code): every input is
 resized to the finest map, concatenated, then Conv3x3 (no bias) + InstanceNorm + ReLU twice and a
 Conv1x1 tail with bias. 606 336 parameters at the paper config (384 -> 128), as the authors'.
 """

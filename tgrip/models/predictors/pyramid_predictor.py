@@ -1,6 +1,6 @@
 """Encoder / predictor / decoder pyramid that maps T_in BEV frames to T_out future frames.
 
-Hand-written from the structure described in TGRIP_FACTS §3.8 (PowerBEV's "STconv", as used by the
+Hand-written from the authors' structure (PowerBEV's "STconv", as used by the
 authors for every task head). Time is folded into channels throughout: a level of C_i channels
 carries C_i·T_in (encoder) or C_i·T_out (predictor / decoder) channels.
 

@@ -1,6 +1,6 @@
 """The residual unit of the pyramid predictor (PowerBEV-style "Residual").
 
-Hand-written from TGRIP_FACTS §3.8: one 3x3 conv (no bias) + BN + LeakyReLU, plus an identity or
+Hand-written (the authors' design): one 3x3 conv (no bias) + BN + LeakyReLU, plus an identity or
 a projection shortcut (resample + Conv1x1 + BN) when the channels or the resolution change. The
 up-sampling variant uses a stride-2 3x3 transposed conv. With these choices a pyramid has exactly
 the authors' 20 547 696 parameters at the paper config.

@@ -1,6 +1,6 @@
 """Difference-guided motion prior (DMP-style), the optional first step of the temporal module.
 
-Hand-written from the description in TGRIP_FACTS §3.7 step 1, with one deliberate change: the
+Hand-written from the authors' temporal step 1, with one deliberate change: the
 authors transpose the 1x1-conv attention-logit map in H and W (``.mT``) before the spatial softmax,
 which pairs the logit of cell (i, j) with the motion map at (j, i). That looks unintended (it is a
 no-op only for symmetric maps) and is not reproduced here. Non-square and odd grids work (the

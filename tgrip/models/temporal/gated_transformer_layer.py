@@ -1,6 +1,6 @@
 """Pre-norm cross-attention + SwiGLU transformer layer (BEVPredFormer's "gated transformer").
 
-Hand-written from TGRIP_FACTS §3.7 step 6. ``q + DropPath(Attn(LN(q), LN(kv)))`` with one
+Hand-written (the authors' temporal step 6). ``q + DropPath(Attn(LN(q), LN(kv)))`` with one
 LayerNorm shared by queries and keys/values, bias-free q/k/v projections, a Linear output
 projection and ``F.scaled_dot_product_attention``; then ``x + DropPath(SwiGLU(LN(x)))`` and a
 final LayerNorm. SwiGLU and DropPath are timm's (used through its API).

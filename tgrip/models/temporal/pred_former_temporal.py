@@ -1,6 +1,6 @@
 """BEVPredFormer's spatio-temporal module, as used by TGRIP between the BEV encoder and the heads.
 
-Hand-written from TGRIP_FACTS §3.7 (hyperparameters and data flow; no code taken from the
+Hand-written from the authors' design (hyperparameters and data flow; no code taken from the
 authors). Per sample:
 
 1. FIERY-style ego-motion channels: the (B, T_in, E) vectors are broadcast over the grid and
@@ -157,7 +157,7 @@ class PredFormerTemporal(BaseModule):
             bev (Tensor): (B, T_in, C, H, W) BEV features, (H, W) = ``bev_size``.
             ego_motion (Tensor, optional): (B, T_in, E) ego-motion vectors; entry t is the motion
                 ego(t-1) -> ego(t) as (tx, ty, tz, rx, ry, rz), zero for the oldest frame (the
-                caller's convention, FIERY / TGRIP_FACTS §1.5). Required when E > 0.
+                caller's convention, FIERY / docs/authors_model.md §2). Required when E > 0.
 
         Returns:
             Tensor: (B, T_in, C_out, H, W).

@@ -1,6 +1,6 @@
 """TripletTST block: temporal -> spatial -> temporal cross-attention over BEV patch tokens.
 
-Hand-written from TGRIP_FACTS §3.7 step 5. The queries are updated through the three layers; the
+Hand-written (the authors' temporal step 5). The queries are updated through the three layers; the
 keys/values are always the block's original tokens.
 """
 from typing import Optional

@@ -1,6 +1,6 @@
 """Network outputs -> temporally consistent BEV instance id maps (TGRIP / PowerBEV style).
 
-Hand-written from reference/METRICS.md §4 and TGRIP_FACTS §5: the centre-NMS / nearest-centre
+Hand-written from docs/authors_model.md §7: the centre-NMS / nearest-centre
 grouping / backward-flow warping post-processing of PowerBEV and TGRIP is not shipped by any
 library. Pure torch, batched, on the inputs' device; no Python loop over cells (loops over the
 batch for the variable number of centres, and over frames for the warping chain).
