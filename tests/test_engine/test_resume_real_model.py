@@ -42,7 +42,7 @@ def state(path):
     return safe_torch_load(path, map_location='cpu')['state_dict']
 
 
-TINY_GRID = dict(xbound=[-20.0, 20.0, 1.0], ybound=[-20.0, 20.0, 1.0], zbound=[-10.0, 10.0, 20.0])
+TINY_GRID = dict(xbound=[-20.0, 20.0, 1.0], ybound=[-20.0, 20.0, 1.0])
 
 
 def test_resumed_real_model_equals_uninterrupted(demo_dataroot, tmp_path):
