@@ -379,7 +379,12 @@ def bench_metric(config: str, windows: int, repeats: int, cfg_options=None) -> l
     h, w = bev_grid_size(dict(grid))
     t_out = len(cfg.get('output_frames', (-1, 0, 1, 2, 3, 4)))
     post = dict(cfg.model.get('postprocess') or {})
-    evaluator = dict(cfg.get('test_evaluator') or dict(type='BEVInstanceMetric'))
+    evaluator = cfg.get('test_evaluator') or dict(type='BEVInstanceMetric')
+    if isinstance(evaluator, (list, tuple)):  # several metrics: time the instance metric
+        evaluator = next((e for e in evaluator if e.get('type') in ('BEVInstanceMetric',
+                                                                    'tgrip.BEVInstanceMetric')),
+                         dict(type='BEVInstanceMetric'))
+    evaluator = dict(evaluator)
     evaluator.pop('type', None)
     gen = torch.Generator().manual_seed(0)
     outs, gts = [], []

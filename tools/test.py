@@ -88,12 +88,15 @@ def main(argv=None):
 
 
 def format_results(metrics: dict, title: str = '') -> str:
-    """The metrics as a plain-text table (values of ``bev/*`` in %, as the paper's tables)."""
+    """The metrics as a plain-text table (values of ``bev/*`` and ``sem/*`` in %, as the
+    paper's tables; counts and the semantic IoU's cosine threshold as they are)."""
     rows = []
     for key, value in metrics.items():
-        if key.endswith('num_windows'):
+        if key.endswith(('num_windows', 'num_cells')):
             rows.append((key, f'{value:.0f}'))
-        elif isinstance(value, float) and key.startswith('bev/'):
+        elif key.endswith('iou_threshold'):
+            rows.append((key, f'cos > {value:g}'))
+        elif isinstance(value, float) and key.startswith(('bev/', 'sem/')):
             rows.append((key, f'{100.0 * value:6.2f}'))
         else:
             rows.append((key, str(value)))

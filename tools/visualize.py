@@ -46,22 +46,8 @@ def parse_args(argv=None):
 
 
 def load_model(cfg, checkpoint: str, device: str = 'cpu'):
-    import torch
-
-    from tgrip.registry import MODELS
-    from tgrip.utils import load_local_checkpoint
-    model = MODELS.build(cfg.model)
-    if checkpoint and checkpoint.lower() != 'none':
-        state = load_local_checkpoint(checkpoint, map_location='cpu')
-        state = state.get('state_dict', state)
-        missing, unexpected = model.load_state_dict(state, strict=False)
-        missing = [k for k in missing if not k.startswith(('semantic_head.', 'loss_weighting.',
-                                                           'losses.'))]
-        if missing or unexpected:
-            print(f'visualize: checkpoint mismatch: {len(missing)} missing (e.g. '
-                  f'{missing[:3]}), {len(unexpected)} unexpected (e.g. {unexpected[:3]})',
-                  file=sys.stderr)
-    return model.to(torch.device(device)).eval()
+    from tgrip.apis import init_model
+    return init_model(cfg, checkpoint, device)
 
 
 def main(argv=None):

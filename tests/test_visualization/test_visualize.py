@@ -15,7 +15,8 @@ from tgrip.utils import resolve_semantic_refs
 from tgrip.visualization import (EGO_SIZE, cosine_similarity_map, ego_box_pixels, pca_rgb,
                                  render_instance_future, write_gif)
 
-DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
+# the demo's stage-2 config with the tiny random-init teacher (no sentence encoder, no cache)
+DEMO_TGRIP = osp.join(REPO_ROOT, 'tests', 'fixtures', 'demo_tgrip_tiny_teacher.py')
 
 
 def _colours(path):

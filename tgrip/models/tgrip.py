@@ -79,7 +79,10 @@ class TGRIP(BaseModel):
             :func:`tgrip.evaluation.postprocess.predict_instances` (``conf_threshold``,
             ``nms_kernel``, ...).
         test_cfg (dict, optional): inference overrides; its ``postprocess`` entries update
-            ``postprocess`` (e.g. a conf-threshold sweep from the command line).
+            ``postprocess`` (e.g. a conf-threshold sweep from the command line), and
+            ``semantic=True`` makes ``predict`` also run the semantic head (``pred_semantic``,
+            for the semantic metric and the query tool; off by default: the head is
+            training-only).
         data_preprocessor (dict, optional): default ``BEVDataPreprocessor`` (ImageNet RGB).
         init_cfg (dict, optional): mmengine init config.
     """
@@ -320,17 +323,21 @@ class TGRIP(BaseModel):
     @torch.no_grad()
     def predict(self, inputs: Dict[str, Tensor],
                 data_samples: Optional[List[BEVDataSample]] = None) -> List[BEVDataSample]:
-        """Instance prediction; the semantic head is never run.
+        """Instance prediction; the semantic head runs only with ``test_cfg.semantic``.
 
         Fills every data sample with ``pred_segmentation`` (T_out, H, W) long (argmax),
         ``pred_instance`` (T_out, H, W) long ids (0 = background), ``pred_flow``
-        (T_out, 2, H, W), ``pred_centerness`` (T_out, H, W) and, if predicted, ``pred_offset``
-        (T_out, 2, H, W).
+        (T_out, 2, H, W), ``pred_centerness`` (T_out, H, W), if predicted, ``pred_offset``
+        (T_out, 2, H, W), and with ``test_cfg.semantic`` ``pred_semantic`` (D, H, W), the
+        present frame.
         """
         # imported here: tgrip.evaluation (metrics) is not needed to build or train the model
         from tgrip.evaluation.postprocess import predict_instances
 
-        outputs = self._forward(inputs, data_samples, with_semantic=False)
+        with_semantic = bool(self.test_cfg.get('semantic', False))
+        if with_semantic and self.semantic_head is None:
+            raise ValueError('TGRIP: test_cfg.semantic=True but the model has no semantic head')
+        outputs = self._forward(inputs, data_samples, with_semantic=with_semantic)
         instances = predict_instances(outputs['segmentation'], outputs['flow'],
                                       outputs['centerness'], **self.postprocess_cfg)
         segmentation = outputs['segmentation'].argmax(2)
@@ -347,6 +354,8 @@ class TGRIP(BaseModel):
                 if name in outputs:
                     value = outputs[name][i]
                     sample.set_field(value[:, 0] if name == 'centerness' else value, field)
+            if 'semantic' in outputs:
+                sample.pred_semantic = outputs['semantic'][i]
         return data_samples
 
     # ------------------------------------------------------------------ deployment

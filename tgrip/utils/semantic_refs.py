@@ -7,8 +7,9 @@ re-binds the teacher would not reach copies made in a base file. Configs therefo
 fields unset and every tool fills them from the top level after ``--cfg-options`` are merged:
 
 - ``model.semantic_head.embed_dim`` <- ``semantic_teacher['embed_dim']``;
-- in every ``LoadSemanticTargets`` step (any pipeline): ``teacher`` <- ``semantic_teacher``,
-  ``cache_root`` <- ``semantic_cache['root']``, ``embed_dim`` <- the head's width.
+- in every ``LoadSemanticTargets`` step (any pipeline) and every ``BEVSemanticMetric`` entry
+  (any evaluator): ``teacher`` <- ``semantic_teacher``, ``cache_root`` <-
+  ``semantic_cache['root']``, ``embed_dim`` <- the head's width.
 
 Values a config sets explicitly are kept. A teacher is swapped by config alone: a child that
 re-binds ``semantic_teacher`` (``_base_ = [stage-2 recipe, teacher]``, see configs/ablations/),
@@ -17,9 +18,11 @@ Hand-written: mmengine has no late-bound variables in its (non-lazy) config file
 """
 from typing import Iterator
 
-__all__ = ['resolve_semantic_refs', 'SEMANTIC_TARGET_TYPES']
+__all__ = ['resolve_semantic_refs', 'SEMANTIC_TARGET_TYPES', 'SEMANTIC_REF_TYPES']
 
 SEMANTIC_TARGET_TYPES = ('LoadSemanticTargets', 'tgrip.LoadSemanticTargets')
+# every config entry that reads the teacher's cache: the transform and the semantic metric
+SEMANTIC_REF_TYPES = SEMANTIC_TARGET_TYPES + ('BEVSemanticMetric', 'tgrip.BEVSemanticMetric')
 
 
 def _plain(value):
@@ -27,9 +30,9 @@ def _plain(value):
 
 
 def _semantic_steps(node) -> Iterator[dict]:
-    """Every dict in the config tree whose ``type`` is the semantic-GT transform."""
+    """Every dict in the config tree whose ``type`` reads the semantic cache."""
     if isinstance(node, dict):
-        if node.get('type') in SEMANTIC_TARGET_TYPES:
+        if node.get('type') in SEMANTIC_REF_TYPES:
             yield node
         for value in node.values():
             yield from _semantic_steps(value)
@@ -59,12 +62,12 @@ def resolve_semantic_refs(cfg):
     for step in _semantic_steps({k: cfg[k] for k in cfg.keys()}):
         if step.get('teacher') is None:
             if teacher is None:
-                raise KeyError('LoadSemanticTargets.teacher is not set and the config has no '
+                raise KeyError(f'{step["type"]}.teacher is not set and the config has no '
                                'semantic_teacher')
             step['teacher'] = _plain(teacher)
         if step.get('cache_root') is None:
             if cache is None or not cache.get('root'):
-                raise KeyError('LoadSemanticTargets.cache_root is not set and the config has no '
+                raise KeyError(f'{step["type"]}.cache_root is not set and the config has no '
                                'semantic_cache.root')
             step['cache_root'] = cache['root']
         if step.get('embed_dim') is None:

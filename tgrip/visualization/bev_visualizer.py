@@ -225,6 +225,35 @@ def vstack(images: Sequence[np.ndarray], gap: int = 4) -> np.ndarray:
     return np.concatenate(parts, axis=0)
 
 
+def _row_width(parts: Sequence[np.ndarray], height: int, gap: int) -> int:
+    """Width of ``parts`` side by side, each scaled (aspect kept) to ``height``."""
+    return int(round(sum(p.shape[1] * height / p.shape[0] for p in parts))) + \
+        gap * (len(parts) - 1)
+
+
+def _fit_row(parts: Sequence[np.ndarray], width: int, gap: int, photos=frozenset()):
+    """``parts`` side by side, scaled to one height so that the row is ``width`` wide.
+
+    BEV panels are scaled with nearest neighbours (cells stay sharp), the parts whose index is in
+    ``photos`` (the camera strip) with area / linear interpolation. Returns the row (RGB uint8)
+    and each part's box ``(x0, y0, x1, y1)`` in it.
+    """
+    aspect = sum(p.shape[1] / p.shape[0] for p in parts)
+    height = max(1, int((width - gap * (len(parts) - 1)) / aspect))
+    scaled, boxes, x = [], [], 0
+    for i, part in enumerate(parts):
+        w = max(1, int(round(part.shape[1] * height / part.shape[0])))
+        if (w, height) != (part.shape[1], part.shape[0]):
+            grow = height > part.shape[0]
+            interp = (cv2.INTER_LINEAR if grow else cv2.INTER_AREA) if i in photos \
+                else cv2.INTER_NEAREST
+            part = cv2.resize(part, (w, height), interpolation=interp)
+        scaled.append(part)
+        boxes.append((x, 0, x + w, height))
+        x += w + gap
+    return hstack(scaled, gap), boxes
+
+
 def _frame(img: np.ndarray) -> np.ndarray:
     out = img.copy()
     cv2.rectangle(out, (0, 0), (out.shape[1] - 1, out.shape[0] - 1), (0, 0, 0), 1)
@@ -268,10 +297,12 @@ class BEVInstanceVisualizer(Visualizer):
         self.cam_height = cam_height
         self.min_alpha = min_alpha
         self.similarity_range = tuple(similarity_range)
+        self.layout: List[tuple] = []  # the panels of the last picture (see compose)
 
     # -- panels -------------------------------------------------------------------------------
-    def instance_panels(self, data_sample, draw_gt: bool = True,
-                        draw_pred: bool = True) -> List[np.ndarray]:
+    def instance_panels(self, data_sample, draw_gt: bool = True, draw_pred: bool = True,
+                        names: Optional[list] = None) -> List[np.ndarray]:
+        """GT and / or predicted instance pictures (their titles appended to ``names``)."""
         grid = self.bev_grid or data_sample.metainfo.get('bev_grid')
         panels = []
         for key, title in (('gt_instance', 'GT'), ('pred_instance', 'prediction')):
@@ -281,10 +312,12 @@ class BEVInstanceVisualizer(Visualizer):
                 pic = render_instance_future(data_sample.get(key), grid, self.scale,
                                              self.min_alpha)
                 panels.append(_frame(label(pic, title)))
+                if names is not None:
+                    names.append(title)
         return panels
 
     def semantic_panels(self, semantic, text_embeddings: Optional[Dict[str, np.ndarray]] = None,
-                        mask=None, target=None) -> List[np.ndarray]:
+                        mask=None, target=None, names: Optional[list] = None) -> List[np.ndarray]:
         """PCA of the (D, H, W) semantic features and one similarity heatmap per prompt.
 
         With ``target`` (:func:`semantic_target_map` of the sample) two panels come first: the
@@ -293,6 +326,7 @@ class BEVInstanceVisualizer(Visualizer):
         the teacher's space), titled with the mean cosine similarity there. Background is
         white, vehicle cells without an embedding (ignored by the loss) grey. The full-map PCA
         of the prediction (its own basis, every cell) follows, as in the paper's Fig. 6.
+        The panels' titles are appended to ``names`` when given.
         """
         up = lambda im: cv2.resize(im, None, fx=self.scale, fy=self.scale,  # noqa: E731
                                    interpolation=cv2.INTER_NEAREST)
@@ -306,44 +340,109 @@ class BEVInstanceVisualizer(Visualizer):
                 pic[~fg] = 255
                 pic[ignore] = 190
                 panels.append(_frame(label(up(pic), 'teacher target PCA')))
+                if names is not None:
+                    names.append('teacher target PCA')
                 if semantic is not None:  # the prediction where the target is defined
                     pic = pca_rgb(semantic, basis=basis)
                     pic[~fg] = 255
                     pic[ignore] = 190
                     cos = cosine_similarity_cells(semantic, t_map)[fg].mean()
                     panels.append(_frame(label(up(pic), f'predicted there, cos {cos:.2f}')))
+                    if names is not None:
+                        names.append('predicted there')
         if semantic is not None:
             panels.append(_frame(label(up(pca_rgb(semantic, mask, unit=True)),
                                        'semantic PCA')))
+            if names is not None:
+                names.append('semantic PCA')
             lo, hi = self.similarity_range
             for prompt, emb in (text_embeddings or {}).items():
                 sim = cosine_similarity_map(semantic, emb)
                 panels.append(_frame(label(up(heatmap(sim, lo, hi)), f'sim: {prompt}')))
+                if names is not None:
+                    names.append(f'sim: {prompt}')
         return panels
 
     def compose(self, data_sample, cameras=None, semantic=None, text_embeddings=None,
                 draw_gt: bool = True, draw_pred: bool = True) -> np.ndarray:
-        """The full picture of one window (RGB uint8)."""
-        rows = []
+        """The full picture of one window (RGB uint8).
+
+        Two rows: the 6 cameras | GT | prediction, then [teacher target | predicted there |]
+        semantic PCA | one similarity map per prompt. The canvas is as wide as the wider row
+        at its natural size (BEV panels at ``scale`` pixels per cell, the camera strip as tall
+        as the BEV panels); each row is then scaled, aspect kept, to that full width, so no
+        panel leaves the canvas half empty. ``self.layout`` lists the panels drawn:
+        ``[(name, (x0, y0, x1, y1)), ...]`` in picture pixels.
+        """
+        top, names = [], []
         if cameras is not None:
-            rows.append(render_camera_strip(cameras, data_sample.metainfo.get('cam_order'),
-                                            self.cam_height))
-        instances = self.instance_panels(data_sample, draw_gt, draw_pred)
-        if instances:  # GT | prediction
-            rows.append(hstack(instances))
+            top.append(render_camera_strip(cameras, data_sample.metainfo.get('cam_order'),
+                                           self.cam_height))
+            names.append('cameras')
+        top += self.instance_panels(data_sample, draw_gt, draw_pred, names=names)
+        rows = [(top, names, {0} if cameras is not None else set())] if top else []
         if semantic is not None:  # [teacher target PCA |] PCA | similarity per prompt
-            rows.append(hstack(self.semantic_panels(semantic, text_embeddings,
-                                                    target=semantic_target_map(data_sample))))
+            sem_names = []
+            panels = self.semantic_panels(semantic, text_embeddings,
+                                          target=semantic_target_map(data_sample),
+                                          names=sem_names)
+            rows.append((panels, sem_names, set()))
         if not rows:
             raise ValueError('BEVInstanceVisualizer: nothing to draw (no cameras, instance maps '
                              'or semantic features)')
         title = f'{data_sample.metainfo.get("scene_name", "")} ' \
                 f'{str(data_sample.metainfo.get("token", ""))[:8]}'.strip()
-        picture = vstack(rows)
+        return self._assemble(rows, title)
+
+    def _assemble(self, rows, title: str = '', gap: int = 4) -> np.ndarray:
+        """Rows of ``(panels, names, photo indices)`` -> one picture: the canvas is as wide as
+        the widest row at its natural size, every row is scaled to that width (aspect kept),
+        and ``self.layout`` records each panel's box; a 16-pixel title line on top."""
+        width = max(_row_width(parts, max(p.shape[0] for p in parts), gap)
+                    for parts, _, _ in rows)
+        y = 16 if title else 0
+        fitted, self.layout = [], []
+        for parts, part_names, photos in rows:
+            row, boxes = _fit_row(parts, width, gap, photos)
+            self.layout += [(n, (x0, y + y0, x1, y + y1)) for n, (x0, y0, x1, y1)
+                            in zip(part_names, boxes)]
+            fitted.append(row)
+            y += row.shape[0] + gap
+        picture = vstack(fitted, gap)
         if title:
             picture = vstack([label(np.full((16, picture.shape[1], 3), 255, np.uint8), title),
                               picture], gap=0)
         return picture
+
+    def compose_query(self, data_sample, prompt: str, semantic, embedding,
+                      cameras=None) -> np.ndarray:
+        """The open-vocabulary BEV query of one window (RGB uint8): the cameras, then the cosine
+        similarity of every cell with ``embedding`` (the (D,) text embedding of ``prompt``; the
+        present-frame predicted instances outlined in white), GT | prediction. Each row fills
+        the canvas width as in :meth:`compose`; ``self.layout`` lists the panels."""
+        sim = cosine_similarity_map(semantic, embedding)
+        lo, hi = self.similarity_range
+        pic = cv2.resize(heatmap(sim, lo, hi), None, fx=self.scale, fy=self.scale,
+                         interpolation=cv2.INTER_NEAREST)
+        if 'pred_instance' in data_sample:
+            ids = _np(data_sample.get('pred_instance')).astype(np.int64)
+            frames = list(data_sample.metainfo.get('output_frames') or [0])
+            present = ids[frames.index(0) if 0 in frames else 0] if ids.ndim == 3 else ids
+            mask = cv2.resize((present > 0).astype(np.uint8), (pic.shape[1], pic.shape[0]),
+                              interpolation=cv2.INTER_NEAREST)
+            contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+            cv2.drawContours(pic, contours, -1, (255, 255, 255), 1)
+        names = [f'"{prompt}"']
+        bottom = [_frame(label(pic, f'"{prompt}" (cos {lo:g}..{hi:g})'))]
+        bottom += self.instance_panels(data_sample, names=names)
+        rows = []
+        if cameras is not None:
+            rows.append(([render_camera_strip(cameras, data_sample.metainfo.get('cam_order'),
+                                              self.cam_height)], ['cameras'], {0}))
+        rows.append((bottom, names, set()))
+        title = f'query "{prompt}": {data_sample.metainfo.get("scene_name", "")} ' \
+                f'{str(data_sample.metainfo.get("token", ""))[:8]}'
+        return self._assemble(rows, title.strip())
 
     def add_datasample(self, name: str, image=None, data_sample=None, draw_gt: bool = True,
                        draw_pred: bool = True, show: bool = False, wait_time: float = 0,

@@ -1,46 +1,69 @@
-"""Helpers shared by ``tools/visualize.py`` and the visualisation hook: the semantic head's
-features of a batch and text-prompt embeddings from the config's teacher (its text tower)."""
+"""Helpers shared by ``tools/visualize.py``, ``tools/query_bev.py`` and the visualisation hook:
+the semantic head's features of a batch and text-prompt embeddings from the config's teacher (its
+text tower)."""
 import warnings
 from typing import Dict, List, Optional, Sequence
 
 import torch
 from mmengine.model import is_model_wrapper
 
-__all__ = ['prompt_texts', 'prompt_embeddings', 'semantic_features', 'present_cameras',
-           'semantic_target_transform', 'add_semantic_targets']
+__all__ = ['prompt_texts', 'build_text_teacher', 'prompt_embeddings', 'semantic_features',
+           'present_cameras', 'semantic_target_transform', 'add_semantic_targets']
 
 
-def prompt_texts(prompts: Sequence[str]) -> List[str]:
-    """Short class names become the CLIP template ("truck" -> "a photo of a truck"); a prompt of
-    several words is used as given."""
+def prompt_texts(prompts: Sequence[str], teacher=None) -> List[str]:
+    """The texts to embed for user prompts.
+
+    A prompt of several words is used as given. A single word that names one of the teacher's
+    classes (``teacher.prompts``: category -> prompt, named as by
+    :func:`tgrip.teachers.prompts.class_names_of_prompts`, e.g. "bus", "police") becomes that
+    class's own prompt, so the picture queries exactly what the targets were made of; any other
+    word goes into the teacher's ``PROMPT_TEMPLATE`` (default the CLIP template "a photo of a
+    {noun}"; the sentence-encoder teacher uses "a {noun}").
+    """
+    from tgrip.teachers.prompts import class_names_of_prompts
+    by_name = {}
+    mapping = getattr(teacher, 'prompts', None)
+    if mapping:
+        by_name = {name: prompt for prompt, name in class_names_of_prompts(dict(mapping)).items()}
+    template = getattr(teacher, 'PROMPT_TEMPLATE', 'a photo of {article} {noun}')
     out = []
     for p in prompts:
         p = str(p).strip()
         if ' ' in p:
             out.append(p)
+        elif p in by_name:
+            out.append(by_name[p])
         else:
             article = 'an' if p[:1].lower() in 'aeiou' else 'a'
-            out.append(f'a photo of {article} {p}')
+            out.append(template.format(article=article, noun=p))
     return out
+
+
+def build_text_teacher(teacher_cfg: Optional[dict], device: str = 'cpu'):
+    """The config's ``semantic_teacher`` built on ``device`` (for its text tower), or None."""
+    if not teacher_cfg:
+        return None
+    from tgrip.registry import TEACHERS
+    cfg = dict(teacher_cfg)
+    cfg['device'] = device
+    try:
+        return TEACHERS.build(cfg)
+    except TypeError:  # a teacher without a device argument
+        cfg.pop('device')
+        return TEACHERS.build(cfg)
 
 
 def prompt_embeddings(teacher_cfg: Optional[dict], prompts: Sequence[str],
                       device: str = 'cpu') -> Dict[str, torch.Tensor]:
     """``{prompt: (D,) unit text embedding}`` from the teacher's text tower (built on ``device``;
-    {} when there is no teacher, no prompt, or the teacher has no text tower)."""
+    {} when there is no teacher, no prompt, or the teacher has no text tower). The texts are
+    :func:`prompt_texts` of the prompts."""
     if not teacher_cfg or not prompts:
         return {}
-    from tgrip.registry import TEACHERS
-    cfg = dict(teacher_cfg)
-    cfg['device'] = device
+    teacher = build_text_teacher(teacher_cfg, device)
     try:
-        teacher = TEACHERS.build(cfg)
-    except TypeError:  # a teacher without a device argument
-        cfg.pop('device')
-        teacher = TEACHERS.build(cfg)
-    texts = prompt_texts(prompts)
-    try:
-        emb = teacher.encode_texts(texts).float().cpu()
+        emb = teacher.encode_texts(prompt_texts(prompts, teacher)).float().cpu()
     except NotImplementedError:
         return {}
     return {p: e for p, e in zip(prompts, emb)}

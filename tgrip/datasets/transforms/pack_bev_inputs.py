@@ -12,7 +12,7 @@ DEFAULT_TARGET_KEYS = ('gt_segmentation', 'gt_instance', 'gt_centerness', 'gt_of
                        'gt_flow', 'gt_semantic_index', 'gt_semantic_table', 'gt_semantic_ignore')
 DEFAULT_META_KEYS = ('sample_idx', 'token', 'scene_token', 'scene_name', 'bev_grid',
                      'input_frames', 'output_frames', 'cam_order', 'img_shape', 'ori_shape',
-                     'gt_instance_tokens')
+                     'gt_instance_tokens', 'gt_instance_categories')
 
 
 def _rigid_inverse(mat: np.ndarray) -> np.ndarray:
