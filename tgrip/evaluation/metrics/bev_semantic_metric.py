@@ -136,7 +136,9 @@ class BEVSemanticMetric(BaseMetric):
                 if _get(sample, key) is None:
                     raise KeyError(f'BEVSemanticMetric: data samples have no {key!r}; add '
                                    'LoadSemanticTargets to the test pipeline')
-            pred = F.normalize(torch.as_tensor(pred).detach().float().cpu(), dim=0)  # (D, H, W)
+            pred = torch.as_tensor(pred).detach().float().cpu()  # (D, H, W)
+            zero = pred.norm(dim=0).reshape(-1) == 0  # no direction: no nearest prompt
+            pred = F.normalize(pred, dim=0)
             d, h, w = pred.shape
             if d != self.prompt_embeddings.shape[1]:
                 raise ValueError(f'BEVSemanticMetric: pred_semantic has {d} channels, the '
@@ -159,7 +161,7 @@ class BEVSemanticMetric(BaseMetric):
             scored = cls >= 0
             if self.cells == 'target':
                 scored = scored & has_target
-            nearest = sims[:, scored].argmax(0)
+            nearest = torch.where(zero[scored], -1, sims[:, scored].argmax(0))
             truth = cls[scored]
             total = torch.bincount(truth, minlength=k)
             correct = torch.bincount(truth[nearest == truth], minlength=k)
