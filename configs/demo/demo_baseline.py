@@ -11,8 +11,8 @@
 # post-processing -> pooled IoU / VPQ -> best checkpoint by bev/vpq -> the published stage1.pth
 # that stage 2 (demo_tgrip.py) loads.
 # What it cannot show: paper-level numbers. 3 training scenes (18 windows), a randomly
-# initialised 5 M-parameter network, 80x80 cells of 1 m and 216 iterations give an IoU of
-# roughly 0.35-0.4 and a VPQ of a few percent on the held-out scene; the paper trains 152 M parameters
+# initialised 5 M-parameter network, 80x80 cells of 1 m and 108 iterations give an IoU of
+# roughly 0.3 and a VPQ of a few percent on the held-out scene; the paper trains 152 M parameters
 # for 70 epochs of nuScenes on GPUs. The BEV rigid augmentation is left out here: with so few
 # iterations it only slows learning (measured: IoU 0.11 with it vs 0.35 without, at ~250 its).
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
@@ -24,8 +24,10 @@ train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'BEVRigidAug'
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 
 # The paper's schedule shape (OneCycle from max/3, 5 % warm-up, linear to max/60, clip 5) at a
-# CPU scale: 12 epochs of 18 windows at batch 1 = 216 iterations, max lr 3e-3.
-max_epochs = 12
+# CPU scale: 6 epochs of 18 windows at batch 1 = 108 iterations, max lr 3e-3 (12 epochs until the
+# demo got its pretrained teacher; halved so that a CPU 3x slower than the 2-core reference
+# machine still runs `make demo` in about 10 minutes).
+max_epochs = 6
 lr = 3e-3
 optim_wrapper = dict(optimizer=dict(lr=lr))
 param_scheduler = [
@@ -33,9 +35,9 @@ param_scheduler = [
          anneal_strategy='linear', begin=0, end=max_epochs, by_epoch=True,
          convert_to_iter_based=True),
 ]
-train_cfg = dict(max_epochs=max_epochs, val_interval=4)
+train_cfg = dict(max_epochs=max_epochs, val_interval=3)
 
-default_hooks = dict(logger=dict(interval=18), checkpoint=dict(interval=4, max_keep_ckpts=1))
+default_hooks = dict(logger=dict(interval=18), checkpoint=dict(interval=3, max_keep_ckpts=1))
 log_processor = dict(window_size=18)
 vis_backends = [dict(type='LocalVisBackend')]
 visualizer = dict(vis_backends=vis_backends)

@@ -29,14 +29,20 @@ semantic_cache = dict(root='data/demo/semantic_cache')
 
 # the semantic head's width and the transform's teacher / cache follow `semantic_teacher` and
 # `semantic_cache` (late-bound by the tools: tgrip/utils/semantic_refs.py)
-# test_cfg.semantic: predict also runs the head (pred_semantic) for the semantic metric below
+# test_cfg.semantic: predict also runs the head (pred_semantic) for the semantic metric below;
+# the cosine loss: see the train pipeline
 model = dict(bev_grid=_base_.bev_grid, semantic_head=_base_.semantic_head,
+             losses=dict(semantic=dict(type='SemanticCosineLoss', cell_selection='balanced')),
              test_cfg=dict(semantic=True))
 
-# as demo_baseline.py (no BEV rigid augmentation), plus the teacher targets of the present frame
+# as demo_baseline.py (no BEV rigid augmentation), plus the teacher targets of the present frame.
+# Background cells get the teacher's embedding of "Empty background with no objects" (the
+# authors' background policy; cosine 0.03-0.13 to the class prompts) and the cosine loss weighs
+# background and vehicle cells half and half: the head then says "nothing here" off the
+# vehicles, so a prompt's similarity map lights up its class only.
 train_pipeline = [
     *[t for t in _base_.train_pipeline if t['type'] not in ('BEVRigidAug', 'PackBEVInputs')],
-    dict(type='LoadSemanticTargets'),
+    dict(type='LoadSemanticTargets', background='text'),
     dict(type='PackBEVInputs'),
 ]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
@@ -48,14 +54,16 @@ test_pipeline = [
     dict(type='PackBEVInputs'),
 ]
 test_dataloader = dict(dataset=dict(pipeline=test_pipeline))
-# BEVSemanticMetric (keys sem/*): IoU of the cells whose cosine to a prompt is above 0.5 (the
-# demo prompts' embeddings have cosines 0.3-0.7 with each other and under 0.15 with the
-# background sentence); teacher / cache filled in by the tools like LoadSemanticTargets'.
-test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=0.5)]
+# BEVSemanticMetric (keys sem/*): nearest class prompt per vehicle cell, and the IoU of the cells
+# whose cosine to a prompt is above 0.7 (the demo prompts' embeddings have cosines 0.3-0.62 with
+# each other, car / police car 0.71, and 0.03-0.13 with the background sentence); teacher /
+# cache filled in by the tools as for LoadSemanticTargets.
+test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=0.7)]
 
-# Stage 2 at a tenth of stage 1's max lr (as the paper: 3e-4 -> 3e-5), 4 epochs = 72 iterations.
+# Stage 2 at a third of stage 1's max lr (the paper: a tenth; the fresh semantic head has only
+# 72 iterations here, 4 epochs, to learn the teacher), 4 epochs = 72 iterations.
 max_epochs = 4
-lr = 3e-4
+lr = 1e-3
 optim_wrapper = dict(optimizer=dict(lr=lr))
 param_scheduler = [
     dict(type='OneCycleLR', eta_max=lr, pct_start=0.05, div_factor=3.0, final_div_factor=20.0,

@@ -94,10 +94,46 @@ def test_visualize_tool_writes_pngs_and_gif(demo_dataroot, random_ckpt, tmp_path
     for p in written:
         assert osp.getsize(p) > 1000 and _colours(p) > 2
     img = np.asarray(Image.open(pngs[0]).convert('RGB'))
-    # cameras (2 rows), GT | prediction, PCA | 2 similarity maps (H x W cells x 3 px each)
+    # cameras | GT | prediction, then PCA | 2 similarity maps; the top row (cameras as tall as
+    # the 3 px/cell BEV panels) is the wider one and sets the canvas: the bottom row is scaled
+    # up to the full width, so neither row leaves the canvas half blank
     from tgrip.geometry.bev_grid import bev_grid_size
     h, w = bev_grid_size(dict(Config.fromfile(DEMO_TGRIP).model.bev_grid))
-    assert img.shape[1] == 3 * 3 * w + 2 * 4 and img.shape[0] > 2 * 3 * h
+    assert img.shape[1] > 3 * 3 * w + 2 * 4 and img.shape[0] > 2 * 3 * h
+    top, bottom = img[16:16 + 3 * h], img[-3 * h:]
+    for row in (top, bottom):  # each row's last panel (framed in black) reaches the right edge
+        assert (row[:, -3:] < 50).all(-1).any(), 'a row does not span the canvas'
+
+
+def test_window_layout_fills_the_canvas():
+    """Cameras | GT | prediction on top, the semantic panels below; each row is scaled to the
+    full canvas width (no row uses a third of it), BEV panels stay square."""
+    from mmengine.structures import BaseDataElement
+
+    from tgrip.visualization import BEVInstanceVisualizer
+    grid = dict(xbound=(-40.0, 40.0, 1.0), ybound=(-40.0, 40.0, 1.0), zbound=(-10.0, 10.0, 20.0))
+    inst = np.zeros((6, 80, 80), np.int64)
+    inst[:, 10:14, 20:30] = 1
+    sample = BaseDataElement(metainfo=dict(scene_name='s', token='abc'),
+                             gt_instance=torch.as_tensor(inst), pred_instance=torch.as_tensor(inst))
+    vis = BEVInstanceVisualizer(name='test_window_layout', bev_grid=grid, scale=3)
+    cams = np.full((6, 112, 200, 3), 90, np.uint8)
+    for prompts in (1, 5):  # the top row wider, then the bottom row wider
+        text = {f'p{i}': torch.randn(8) for i in range(prompts)}
+        pic = vis.compose(sample, cams, torch.randn(8, 80, 80), text)
+        boxes = dict(vis.layout)
+        assert list(boxes) == ['cameras', 'GT', 'prediction', 'semantic PCA',
+                               *[f'sim: p{i}' for i in range(prompts)]]
+        assert boxes['cameras'][0] == 0 and boxes['semantic PCA'][0] == 0
+        for last in ('prediction', f'sim: p{prompts - 1}'):
+            assert pic.shape[1] - 4 <= boxes[last][2] <= pic.shape[1]
+        for name, (x0, y0, x1, y1) in boxes.items():
+            if name != 'cameras':
+                assert abs((x1 - x0) - (y1 - y0)) <= 1, (name, boxes[name])
+                assert y1 - y0 >= 3 * 80 - 2  # never smaller than 3 px per cell (rounding)
+        # the narrower row grew to the width: its panels are larger than 3 px per cell
+        grown = 'GT' if prompts == 5 else 'semantic PCA'
+        assert boxes[grown][3] - boxes[grown][1] > 3 * 80 * 1.2
 
 
 def _panel_titles(vis, semantic, target):
