@@ -119,7 +119,13 @@ def test_config_is_consistent_and_builds(path):
 
     # ---- evaluation: the registered metric, best checkpoint by VPQ
     assert cfg.val_evaluator.type == 'BEVInstanceMetric'
-    assert cfg.test_evaluator.type == 'BEVInstanceMetric'
+    test_metrics = cfg.test_evaluator if isinstance(cfg.test_evaluator, list) else \
+        [cfg.test_evaluator]
+    assert test_metrics[0].type == 'BEVInstanceMetric'
+    if len(test_metrics) > 1:  # + the semantic metric: the head runs in predict, targets load
+        assert [m.type for m in test_metrics[1:]] == ['BEVSemanticMetric']
+        assert cfg.model.test_cfg.semantic and cfg.model.semantic_head is not None
+        assert 'LoadSemanticTargets' in pipeline_types(cfg.test_dataloader.dataset.pipeline)
     ckpt = cfg.default_hooks.checkpoint
     assert ckpt.save_best == 'bev/vpq' and ckpt.rule == 'greater'
 
