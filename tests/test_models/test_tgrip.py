@@ -140,6 +140,22 @@ def test_semantic_head_runs_in_training_only():
     model.train()
     samples = model(**data, mode='predict')  # even in training mode
     assert not calls and samples[0].pred_instance.shape == (6, 40, 40)
+    assert 'pred_semantic' not in samples[0]
+
+
+def test_predict_runs_the_semantic_head_with_test_cfg_semantic():
+    """test_cfg.semantic: one forward gives the instances and the head's map (what the semantic
+    metric and the query tool read); the same map as the training-mode head in eval."""
+    model = build(semantic_cfg(test_cfg=dict(semantic=True))).eval()
+    data = model.data_preprocessor(collate([make_window()]), False)
+    sample = model(**data, mode='predict')[0]
+    assert sample.pred_semantic.shape == (TEACHER_DIM, 40, 40)
+    assert sample.pred_instance.shape == (6, 40, 40)
+    ref = model._forward(data['inputs'], with_semantic=True)['semantic'][0]
+    assert torch.allclose(sample.pred_semantic, ref)
+    baseline = build(tiny_model_cfg(test_cfg=dict(semantic=True))).eval()
+    with pytest.raises(ValueError, match='no semantic head'):
+        baseline(**data, mode='predict')
 
 
 # --------------------------------------------------------------------------- gradients
