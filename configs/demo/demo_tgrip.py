@@ -31,7 +31,10 @@ semantic_cache = dict(root='data/demo/semantic_cache')
 # `semantic_cache` (late-bound by the tools: tgrip/utils/semantic_refs.py)
 # test_cfg.semantic: predict also runs the head (pred_semantic) for the semantic metric below;
 # the cosine loss: see the train pipeline
-model = dict(bev_grid=_base_.bev_grid, semantic_head=_base_.semantic_head,
+# The head is wider and deeper than tgrip_tiny's (64 channels, 2 residual blocks: a 9-cell
+# receptive field sees a whole bus, 11 m) so that the footprint can tell the classes apart.
+model = dict(bev_grid=_base_.bev_grid,
+             semantic_head=dict(_base_.semantic_head, hidden_channels=64, num_blocks=2),
              losses=dict(semantic=dict(type='SemanticCosineLoss', cell_selection='balanced')),
              test_cfg=dict(semantic=True))
 
@@ -60,19 +63,21 @@ test_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 # cache filled in by the tools as for LoadSemanticTargets.
 test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=0.7)]
 
-# Stage 2 at a third of stage 1's max lr (the paper: a tenth; the fresh semantic head has only
-# 72 iterations here, 4 epochs, to learn the teacher), 4 epochs = 72 iterations.
-max_epochs = 4
-lr = 1e-3
+# Stage 2 at stage 1's max lr (the paper: a tenth; measured here: at 1e-3 for 72 iterations the
+# fresh head only learned the mean vehicle embedding, "car" everywhere), 6 epochs = 108
+# iterations, validated once at the end (so the best-VPQ checkpoint is the trained head).
+max_epochs = 6
+lr = 3e-3
 optim_wrapper = dict(optimizer=dict(lr=lr))
 param_scheduler = [
     dict(type='OneCycleLR', eta_max=lr, pct_start=0.05, div_factor=3.0, final_div_factor=20.0,
          anneal_strategy='linear', begin=0, end=max_epochs, by_epoch=True,
          convert_to_iter_based=True),
 ]
-train_cfg = dict(max_epochs=max_epochs, val_interval=2)
+train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
 
-default_hooks = dict(logger=dict(interval=18), checkpoint=dict(interval=2, max_keep_ckpts=1))
+default_hooks = dict(logger=dict(interval=18),
+                     checkpoint=dict(interval=3, max_keep_ckpts=1))
 log_processor = dict(window_size=18)
 vis_backends = [dict(type='LocalVisBackend')]
 visualizer = dict(vis_backends=vis_backends)

@@ -260,3 +260,25 @@ def test_show_dir_without_a_visualization_hook_is_a_clear_error(random_ckpt):
                             'default_hooks.visualization=None'])
     with pytest.raises(KeyError, match='default_hooks.visualization'):
         tool.build_cfg(args)
+
+
+def test_prompt_texts_follow_the_teacher():
+    """One-word prompts become the teacher's own class prompt (what its targets were made of);
+    other words its template; sentences stay as they are. The open_clip (visual-cue) teachers
+    keep the CLIP template."""
+    from types import SimpleNamespace
+
+    from tgrip.registry import TEACHERS
+    from tgrip.teachers import NOUN_PROMPTS, SentenceTextTeacher
+    from tgrip.visualization.semantic_query import prompt_embeddings, prompt_texts
+    from tests.fixtures.teacher_fixtures import TINY_TEACHER
+    clip = TEACHERS.build(dict(TINY_TEACHER, device='cpu'))
+    assert prompt_texts(['truck', 'police', 'lorry', 'a red bus'], clip) == [
+        'a photo of a truck', 'a photo of a police car', 'a photo of a lorry', 'a red bus']
+    sentence = SimpleNamespace(prompts=NOUN_PROMPTS,
+                               PROMPT_TEMPLATE=SentenceTextTeacher.PROMPT_TEMPLATE)
+    assert prompt_texts(['bus', 'ambulance', 'lorry', 'van'], sentence) == [
+        'a bus', 'an ambulance', 'a lorry', 'a van']
+    assert prompt_texts(['truck']) == ['a photo of a truck']  # no teacher: the CLIP template
+    emb = prompt_embeddings(dict(TINY_TEACHER), ['truck', 'a photo of a truck'])
+    assert torch.allclose(emb['truck'], emb['a photo of a truck'])
