@@ -64,9 +64,9 @@ test_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=0.7)]
 
 # Stage 2 at stage 1's max lr (the paper: a tenth; measured here: at 1e-3 for 72 iterations the
-# fresh head only learned the mean vehicle embedding, "car" everywhere), 6 epochs = 108
+# fresh head only learned the mean vehicle embedding, "car" everywhere), 8 epochs = 144
 # iterations, validated once at the end (so the best-VPQ checkpoint is the trained head).
-max_epochs = 6
+max_epochs = 8
 lr = 3e-3
 optim_wrapper = dict(optimizer=dict(lr=lr))
 param_scheduler = [
@@ -77,7 +77,7 @@ param_scheduler = [
 train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
 
 default_hooks = dict(logger=dict(interval=18),
-                     checkpoint=dict(interval=3, max_keep_ckpts=1))
+                     checkpoint=dict(interval=4, max_keep_ckpts=1))
 log_processor = dict(window_size=18)
 vis_backends = [dict(type='LocalVisBackend')]
 visualizer = dict(vis_backends=vis_backends)
