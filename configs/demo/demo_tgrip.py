@@ -20,7 +20,7 @@
 # well the head learned the teacher (BEVSemanticMetric: cosine to the target, nearest class
 # prompt per vehicle cell, per-prompt IoU) -> text queries of the BEV map ("where are the
 # trucks?"). What it cannot show: the paper's gain from semantic supervision on IoU / VPQ (tiny
-# synthetic data, 72 stage-2 iterations: a change against stage 1 is mostly noise); the class
+# synthetic data, 144 stage-2 iterations: a change against stage 1 is mostly noise); the class
 # cue here can only come from what the BEV features carry (footprint size and shape).
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
           '../_base_/schedules/onecycle_40e_finetune.py', '../_base_/default_runtime.py',
