@@ -34,8 +34,9 @@ def parse_args(argv=None):
                         help='window indices of the test split (default: the first --num)')
     parser.add_argument('--num', type=int, default=8, help='windows when --indices is not given')
     parser.add_argument('--prompts', nargs='*', default=['car', 'truck', 'bus'],
-                        help='text prompts of the similarity maps ("car" -> "a photo of a '
-                        'car"); needs a semantic head and a semantic_teacher in the config')
+                        help='text prompts of the similarity maps (a class name -> the '
+                        "teacher's prompt of that class); needs a semantic head and a "
+                        'semantic_teacher in the config')
     parser.add_argument('--scale', type=int, default=3, help='pixels per BEV cell')
     parser.add_argument('--no-gif', action='store_true')
     parser.add_argument('--no-target', action='store_true',

@@ -1,4 +1,5 @@
-"""Semantic teachers (open_clip image / text / fused, a sentence-encoder text teacher) and the semantic embedding cache.
+"""Semantic teachers (open_clip image / text / fused, a sentence-encoder text teacher) and the
+semantic embedding cache.
 
 Importing this package does not import open_clip (it is loaded when a teacher is described or
 built), so the data pipeline can use the cache reader cheaply.

@@ -16,8 +16,8 @@ import hashlib
 import json
 from typing import Dict, List, Mapping, Optional
 
-__all__ = ['CATEGORY_PROMPTS', 'NOUN_PROMPTS', 'BACKGROUND_PROMPT', 'resolve_prompts', 'prompts_hash',
-           'class_names_of_prompts']
+__all__ = ['CATEGORY_PROMPTS', 'NOUN_PROMPTS', 'BACKGROUND_PROMPT', 'resolve_prompts',
+           'prompts_hash', 'class_names_of_prompts']
 
 CATEGORY_PROMPTS: Dict[str, str] = {
     'vehicle.bicycle': 'a photo of a bicycle',
