@@ -31,8 +31,9 @@ def parse_args(argv=None):
                         help='window indices of the test split (default: the first --num)')
     parser.add_argument('--num', type=int, default=8, help='windows when --indices is not given')
     parser.add_argument('--prompts', nargs='*', default=['car', 'truck', 'bus'],
-                        help='text prompts of the similarity maps ("car" -> "a photo of a '
-                        'car"); needs a semantic head and a semantic_teacher in the config')
+                        help='text prompts of the similarity maps (a class name -> the '
+                        "teacher's prompt of that class); needs a semantic head and a "
+                        'semantic_teacher in the config')
     parser.add_argument('--scale', type=int, default=3, help='pixels per BEV cell')
     parser.add_argument('--no-gif', action='store_true')
     parser.add_argument('--no-target', action='store_true',
@@ -43,22 +44,8 @@ def parse_args(argv=None):
 
 
 def load_model(cfg, checkpoint: str, device: str = 'cpu'):
-    import torch
-
-    from tgrip.models.tgrip import TRAINING_ONLY_PREFIXES
-    from tgrip.registry import MODELS
-    from tgrip.utils import load_local_checkpoint
-    model = MODELS.build(cfg.model)
-    if checkpoint and checkpoint.lower() != 'none':
-        state = load_local_checkpoint(checkpoint, map_location='cpu')
-        state = state.get('state_dict', state)
-        missing, unexpected = model.load_state_dict(state, strict=False)
-        missing = [k for k in missing if not k.startswith(TRAINING_ONLY_PREFIXES)]
-        if missing or unexpected:
-            print(f'visualize: checkpoint mismatch: {len(missing)} missing (e.g. '
-                  f'{missing[:3]}), {len(unexpected)} unexpected (e.g. {unexpected[:3]})',
-                  file=sys.stderr)
-    return model.to(torch.device(device)).eval()
+    from tgrip.apis import init_model
+    return init_model(cfg, checkpoint, device)
 
 
 def main(argv=None):

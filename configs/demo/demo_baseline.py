@@ -11,8 +11,8 @@
 # post-processing -> pooled IoU / VPQ -> best checkpoint by bev/vpq -> the published stage1.pth
 # that stage 2 (demo_tgrip.py) loads.
 # What it cannot show: paper-level numbers. 3 training scenes (18 windows), a randomly
-# initialised 5 M-parameter network, 80x80 cells of 1 m and 216 iterations give an IoU of
-# roughly 0.35-0.4 and a VPQ of a few percent on the held-out scene; the paper trains 152 M parameters
+# initialised 5 M-parameter network, 80x80 cells of 1 m and 108 iterations give an IoU of
+# roughly 0.3 and a VPQ of a few percent on the held-out scene; the paper trains 152 M parameters
 # for 70 epochs of nuScenes on GPUs. The BEV rigid augmentation is left out here: with so few
 # iterations it only slows learning (measured: IoU 0.11 with it vs 0.35 without, at ~250 its).
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
@@ -24,12 +24,14 @@ model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_ke
 train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'BEVRigidAug']
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 
-# 12 epochs of 18 windows at batch 1 = 216 iterations, max lr 3e-3 (schedule shape: demo_cpu.py).
-max_epochs = 12
+# 6 epochs of 18 windows at batch 1 = 108 iterations, max lr 3e-3 (schedule shape: demo_cpu.py;
+# 12 epochs until the demo got its pretrained teacher, halved so that a CPU 3x slower than the
+# 2-core reference machine still runs `make demo` in about 10 minutes).
+max_epochs = 6
 lr = 3e-3
 optim_wrapper = dict(optimizer=dict(lr=lr))
 param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
-train_cfg = dict(max_epochs=max_epochs, val_interval=4)
-default_hooks = dict(checkpoint=dict(interval=4))
+train_cfg = dict(max_epochs=max_epochs, val_interval=3)
+default_hooks = dict(checkpoint=dict(interval=3))
 
 custom_hooks = [dict(type='StageCheckpointHook', filename='stage1.pth')]

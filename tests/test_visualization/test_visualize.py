@@ -15,7 +15,8 @@ from tgrip.utils import resolve_semantic_refs
 from tgrip.visualization import (EGO_SIZE, cosine_similarity_map, ego_box_pixels, pca_rgb,
                                  render_instance_future, write_gif)
 
-DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
+# the demo's stage-2 config with the tiny random-init teacher (no sentence encoder, no cache)
+DEMO_TGRIP = osp.join(REPO_ROOT, 'tests', 'fixtures', 'demo_tgrip_tiny_teacher.py')
 
 
 def _colours(path):
@@ -93,10 +94,46 @@ def test_visualize_tool_writes_pngs_and_gif(demo_dataroot, random_ckpt, tmp_path
     for p in written:
         assert osp.getsize(p) > 1000 and _colours(p) > 2
     img = np.asarray(Image.open(pngs[0]).convert('RGB'))
-    # cameras (2 rows), GT | prediction, PCA | 2 similarity maps (H x W cells x 3 px each)
+    # cameras | GT | prediction, then PCA | 2 similarity maps; the top row (cameras as tall as
+    # the 3 px/cell BEV panels) is the wider one and sets the canvas: the bottom row is scaled
+    # up to the full width, so neither row leaves the canvas half blank
     from tgrip.geometry.bev_grid import bev_grid_size
     h, w = bev_grid_size(dict(Config.fromfile(DEMO_TGRIP).model.bev_grid))
-    assert img.shape[1] == 3 * 3 * w + 2 * 4 and img.shape[0] > 2 * 3 * h
+    assert img.shape[1] > 3 * 3 * w + 2 * 4 and img.shape[0] > 2 * 3 * h
+    top, bottom = img[16:16 + 3 * h], img[-3 * h:]
+    for row in (top, bottom):  # each row's last panel (framed in black) reaches the right edge
+        assert (row[:, -3:] < 50).all(-1).any(), 'a row does not span the canvas'
+
+
+def test_window_layout_fills_the_canvas():
+    """Cameras | GT | prediction on top, the semantic panels below; each row is scaled to the
+    full canvas width (no row uses a third of it), BEV panels stay square."""
+    from mmengine.structures import BaseDataElement
+
+    from tgrip.visualization import BEVInstanceVisualizer
+    grid = dict(xbound=(-40.0, 40.0, 1.0), ybound=(-40.0, 40.0, 1.0), zbound=(-10.0, 10.0, 20.0))
+    inst = np.zeros((6, 80, 80), np.int64)
+    inst[:, 10:14, 20:30] = 1
+    sample = BaseDataElement(metainfo=dict(scene_name='s', token='abc'),
+                             gt_instance=torch.as_tensor(inst), pred_instance=torch.as_tensor(inst))
+    vis = BEVInstanceVisualizer(name='test_window_layout', bev_grid=grid, scale=3)
+    cams = np.full((6, 112, 200, 3), 90, np.uint8)
+    for prompts in (1, 5):  # the top row wider, then the bottom row wider
+        text = {f'p{i}': torch.randn(8) for i in range(prompts)}
+        pic = vis.compose(sample, cams, torch.randn(8, 80, 80), text)
+        boxes = dict(vis.layout)
+        assert list(boxes) == ['cameras', 'GT', 'prediction', 'semantic PCA',
+                               *[f'sim: p{i}' for i in range(prompts)]]
+        assert boxes['cameras'][0] == 0 and boxes['semantic PCA'][0] == 0
+        for last in ('prediction', f'sim: p{prompts - 1}'):
+            assert pic.shape[1] - 4 <= boxes[last][2] <= pic.shape[1]
+        for name, (x0, y0, x1, y1) in boxes.items():
+            if name != 'cameras':
+                assert abs((x1 - x0) - (y1 - y0)) <= 1, (name, boxes[name])
+                assert y1 - y0 >= 3 * 80 - 2  # never smaller than 3 px per cell (rounding)
+        # the narrower row grew to the width: its panels are larger than 3 px per cell
+        grown = 'GT' if prompts == 5 else 'semantic PCA'
+        assert boxes[grown][3] - boxes[grown][1] > 3 * 80 * 1.2
 
 
 def _panel_titles(vis, semantic, target):
@@ -223,3 +260,25 @@ def test_show_dir_without_a_visualization_hook_is_a_clear_error(random_ckpt):
                             'default_hooks.visualization=None'])
     with pytest.raises(KeyError, match='default_hooks.visualization'):
         tool.build_cfg(args)
+
+
+def test_prompt_texts_follow_the_teacher():
+    """One-word prompts become the teacher's own class prompt (what its targets were made of);
+    other words its template; sentences stay as they are. The open_clip (visual-cue) teachers
+    keep the CLIP template."""
+    from types import SimpleNamespace
+
+    from tgrip.registry import TEACHERS
+    from tgrip.teachers import NOUN_PROMPTS, SentenceTextTeacher
+    from tgrip.visualization.semantic_query import prompt_embeddings, prompt_texts
+    from tests.fixtures.teacher_fixtures import TINY_TEACHER
+    clip = TEACHERS.build(dict(TINY_TEACHER, device='cpu'))
+    assert prompt_texts(['truck', 'police', 'lorry', 'a red bus'], clip) == [
+        'a photo of a truck', 'a photo of a police car', 'a photo of a lorry', 'a red bus']
+    sentence = SimpleNamespace(prompts=NOUN_PROMPTS,
+                               PROMPT_TEMPLATE=SentenceTextTeacher.PROMPT_TEMPLATE)
+    assert prompt_texts(['bus', 'ambulance', 'lorry', 'van'], sentence) == [
+        'a bus', 'an ambulance', 'a lorry', 'a van']
+    assert prompt_texts(['truck']) == ['a photo of a truck']  # no teacher: the CLIP template
+    emb = prompt_embeddings(dict(TINY_TEACHER), ['truck', 'a photo of a truck'])
+    assert torch.allclose(emb['truck'], emb['a photo of a truck'])
