@@ -26,7 +26,7 @@ from tgrip.utils.config_loading import load_config  # noqa: E402
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description='Query the BEV features of a TGRIP checkpoint '
-                                     'with a text prompt')
+                                     'with a text prompt', allow_abbrev=False)
     parser.add_argument('config')
     parser.add_argument('checkpoint', help='a stage-2 checkpoint (with the semantic head)')
     parser.add_argument('--prompt', required=True, help='e.g. "a bus", "truck"')

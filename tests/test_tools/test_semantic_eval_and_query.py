@@ -118,8 +118,9 @@ def test_query_bev_draws_the_prompt_map(demo_dataroot, minilm_cache, random_ckpt
         tool.main([DEMO_TGRIP, random_ckpt, '--prompt', 'a bus', '--scene', 'nowhere',
                    '--out', str(tmp_path / 'x.png'), *opts])
     with pytest.raises(KeyError, match='semantic_head is None'):
+        # (the baseline config has no semantic_cache to re-point)
         tool.main([BASELINE, random_ckpt, '--prompt', 'a bus', '--out', str(tmp_path / 'x.png'),
-                   *opts])
+                   *[o for o in opts if not o.startswith('semantic_cache.')]])
     with pytest.raises(ValueError, match='.png'):
         tool.main([DEMO_TGRIP, random_ckpt, '--prompt', 'a bus', '--out', 'x.jpg'])
 
