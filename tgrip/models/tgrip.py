@@ -187,6 +187,31 @@ class TGRIP(BaseModel):
         return names
 
     # ------------------------------------------------------------------ forward
+    def extract_img_feats(self, imgs: Tensor) -> List[Tensor]:
+        """Backbone + neck of every image; independent of the poses (streaming keeps them).
+
+        Args:
+            imgs (Tensor): (B, T, N, 3, H, W) normalised images (any T).
+
+        Returns:
+            list[Tensor]: per feature level (B, T, N, C, H_f, W_f).
+        """
+        if imgs.dim() != 6:
+            raise ValueError(f'TGRIP: imgs must be (B, T_in, N, 3, H, W), got {tuple(imgs.shape)}')
+        b, t, n = imgs.shape[:3]
+        feats = self.neck(self.backbone(imgs.flatten(0, 2)))
+        levels = [feats] if isinstance(feats, Tensor) else list(feats)
+        return [f.view(b, t, n, *f.shape[1:]) for f in levels]
+
+    def encode_bev(self, levels: List[Tensor], inputs: Dict[str, Tensor],
+                   img_shape: Tuple[int, int]) -> Tensor:
+        """Image features (see :meth:`extract_img_feats`) -> (B, T_in, C, H, W) BEV features in
+        the present grid given by ``inputs`` (``cam2img``, ``cam2ego``, ``ego2present``,
+        optional ``bev_aug``; see :meth:`extract_bev`)."""
+        return self.bev_encoder(levels[0] if len(levels) == 1 else levels, inputs['cam2img'],
+                                inputs['cam2ego'], inputs['ego2present'], inputs.get('bev_aug'),
+                                tuple(img_shape))
+
     def extract_bev(self, inputs: Dict[str, Tensor]) -> Tensor:
         """Images -> per-frame BEV features in the present augmented grid.
 
@@ -199,15 +224,7 @@ class TGRIP(BaseModel):
             Tensor: (B, T_in, C, H, W).
         """
         imgs = inputs['imgs']
-        if imgs.dim() != 6:
-            raise ValueError(f'TGRIP: imgs must be (B, T_in, N, 3, H, W), got {tuple(imgs.shape)}')
-        b, t, n, _, img_h, img_w = imgs.shape
-        feats = self.neck(self.backbone(imgs.flatten(0, 2)))
-        levels = [feats] if isinstance(feats, Tensor) else list(feats)
-        levels = [f.view(b, t, n, *f.shape[1:]) for f in levels]
-        return self.bev_encoder(levels[0] if len(levels) == 1 else levels, inputs['cam2img'],
-                                inputs['cam2ego'], inputs['ego2present'], inputs.get('bev_aug'),
-                                (img_h, img_w))
+        return self.encode_bev(self.extract_img_feats(imgs), inputs, imgs.shape[-2:])
 
     def _forward(self,
                  inputs: Dict[str, Tensor],
