@@ -1,0 +1,150 @@
+"""StreamingPredictor: frame-by-frame predictions equal the full-window forward of the same
+window over a whole demo scene (warm-up included), and its state resets; init_model loads
+weights-only."""
+import copy
+import os.path as osp
+
+import numpy as np
+import pytest
+import torch
+from mmengine.config import Config
+
+from conftest import REPO_ROOT
+from tgrip.apis import StreamingPredictor, init_model, load_model_weights, scene_frame_infos
+
+DEMO_CFG = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
+TOL = 1e-5  # max |logit difference| streaming vs full window
+
+
+@pytest.fixture(scope='module')
+def model_and_frames(demo_dataroot):
+    cfg = Config.fromfile(DEMO_CFG)
+    for split in ('train', 'val', 'test'):
+        cfg[f'{split}_dataloader'].dataset.data_root = demo_dataroot + '/'
+    torch.manual_seed(0)
+    model = init_model(cfg, None, 'cpu')
+    frames = scene_frame_infos(cfg, None, split='val')
+    return model, frames
+
+
+def full_window(predictor, infos):
+    """The reference: the pipeline on the whole window, then the model's own forward."""
+    inputs = predictor.window_inputs(infos)
+    with torch.no_grad():
+        outputs = predictor.model._forward(inputs, with_semantic=False)
+        sample = predictor.model.predict(inputs)[0]
+    return outputs, sample
+
+
+def test_stream_equals_full_window_over_a_scene(model_and_frames, demo_dataroot):
+    model, frames = model_and_frames
+    scene = frames[0]['scene_name']
+    frames = [f for f in frames if f['scene_name'] == scene]
+    assert len(frames) >= 5
+    predictor = StreamingPredictor(model)  # warm-up by repetition
+    seen = []
+    for k, info in enumerate(frames):
+        result = predictor(info)
+        seen.append(info)
+        # the window: the last 3 frames, the oldest repeated while fewer have been seen
+        window = ([seen[0]] * 2 + seen)[-3:]
+        assert result.window_tokens == [w['token'] for w in window]
+        assert result.num_real_frames == min(k + 1, 3)
+        assert result.reset == (k == 0) and predictor.num_cached == min(k + 1, 2)
+        ref_out, ref_sample = full_window(predictor, window)
+        for name, value in ref_out.items():
+            diff = (value - result.outputs[name]).abs().max().item()
+            assert diff <= TOL, (k, name, diff)
+        pred = result.data_sample
+        assert torch.equal(pred.pred_instance, ref_sample.pred_instance), k
+        # the argmax may flip only where the two logits tie within float error
+        logits = ref_out['segmentation'][0]
+        decided = (logits[:, 1] - logits[:, 0]).abs() > 2 * TOL
+        assert torch.equal(pred.pred_segmentation[decided], ref_sample.pred_segmentation[decided])
+        assert pred.token == info['token'] and pred.pred_instance.shape[0] == 6
+    assert int(pred.pred_instance.max()) > 0  # the comparison is not between empty maps
+
+
+def test_frame_pipeline_matches_the_dataset(model_and_frames):
+    """The full-window reference is the dataset's own window (images, calibration, poses)."""
+    from tgrip.registry import DATASETS
+    model, _ = model_and_frames
+    predictor = StreamingPredictor(model)
+    dataset = DATASETS.build(model.cfg.test_dataloader.dataset)
+    item = dataset[0]
+    packed = predictor.pack_window(dataset.get_data_info(0)['input_infos'])
+    for key, value in item['inputs'].items():
+        assert torch.equal(value, packed['inputs'][key]), key
+
+
+def test_wait_warmup_and_resets(model_and_frames):
+    model, frames = model_and_frames
+    scene = frames[0]['scene_name']
+    first = [f for f in frames if f['scene_name'] == scene][:4]
+    waiting = StreamingPredictor(model, warmup='wait', max_gap_s=0.75)
+    repeating = StreamingPredictor(model)
+    results = [waiting(f) for f in first]
+    assert results[0] is None and results[1] is None
+    for f in first[:3]:
+        ref = repeating(f)
+    assert results[2].window_tokens == [f['token'] for f in first[:3]]
+    assert torch.equal(results[2].outputs['segmentation'], ref.outputs['segmentation'])
+
+    # a gap larger than max_gap_s resets (and, in 'wait' mode, waits again)
+    late = copy.deepcopy(first[3])
+    late['timestamp'] = first[3]['timestamp'] + 1_000_000  # 1 s after the last frame fed
+    assert waiting(late) is None and waiting.num_cached == 1
+    # a step of 0.5 s is the next frame; time going backwards resets
+    gap = StreamingPredictor(model, max_gap_s=0.75)
+    gap(first[0])
+    nxt = gap(first[1])
+    assert not nxt.reset and nxt.num_real_frames == 2
+    back = gap(first[0])
+    assert back.reset and 'not increasing' in back.reset_reason
+    assert back.window_tokens == [first[0]['token']] * 3
+    # a new scene resets
+    other = next(f for f in frames if f['scene_name'] != scene) if any(
+        f['scene_name'] != scene for f in frames) else dict(first[1], scene_token='another')
+    new = gap(other)
+    assert new.reset and new.reset_reason == 'scene change' and new.num_real_frames == 1
+    gap.reset()
+    assert gap.num_cached == 0 and gap(first[0]).reset_reason == 'start'
+    with pytest.raises(ValueError, match='warmup'):
+        StreamingPredictor(model, warmup='pad')
+
+
+def test_init_model_loads_weights_only(tmp_path, model_and_frames):
+    from mmengine.logging import HistoryBuffer
+    model, _ = model_and_frames
+    torch.manual_seed(1)
+    other = init_model(model.cfg, None, 'cpu')
+    key = 'bev_encoder.bev_queries'
+    assert not torch.equal(other.state_dict()[key], model.state_dict()[key])
+    # an exported checkpoint: numpy scalars and the config text in the meta
+    path = tmp_path / 'ckpt.pth'
+    torch.save(dict(state_dict=model.state_dict(), meta=dict(
+        epoch=np.int64(3), seed=np.float64(0.5), cfg=model.cfg.pretty_text)), path)
+    loaded = init_model(model.cfg, str(path), 'cpu')
+    for key, value in model.state_dict().items():
+        assert torch.equal(loaded.state_dict()[key], value), key
+    # a training checkpoint (its message hub pickles bound methods via getattr) is refused and
+    # the message says how to export it
+    buf = HistoryBuffer()
+    buf.update(1.5)
+    train = tmp_path / 'train.pth'
+    torch.save(dict(state_dict=model.state_dict(), message_hub=dict(log_scalars=dict(x=buf))),
+               train)
+    with pytest.raises(RuntimeError, match='train.pth.*tools/export.py'):
+        load_model_weights(other, str(train))
+    # anything that would run code is refused, naming the file
+    evil = tmp_path / 'evil.pth'
+    torch.save(dict(state_dict=model.state_dict(), meta=dict(cls=Config)), evil)
+    with pytest.raises(RuntimeError, match='evil.pth'):
+        load_model_weights(other, str(evil))
+    with pytest.raises(FileNotFoundError, match='missing.pth'):
+        init_model(model.cfg, str(tmp_path / 'missing.pth'))
+    # a checkpoint of another model is refused with the keys named
+    bad = tmp_path / 'bad.pth'
+    torch.save(dict(state_dict={'foo.weight': torch.zeros(1)}), bad)
+    with pytest.raises(KeyError, match='foo.weight'):
+        load_model_weights(other, str(bad))

@@ -1,0 +1,136 @@
+"""Build an inference model from a config and a checkpoint."""
+import os.path as osp
+from typing import Optional, Union
+
+import torch
+from mmengine.config import Config
+from mmengine.registry import init_default_scope
+
+__all__ = ['init_model', 'load_model_weights', 'scene_frame_infos']
+
+
+def _weights_only_allowlist() -> list:
+    """Non-tensor objects of an exported checkpoint's meta (numpy scalars and arrays): allowed
+    for ``torch.load(weights_only=True)``; nothing in this list runs code when unpickled. (A
+    training checkpoint's message hub pickles bound methods through ``getattr``, which is never
+    allowed: such files are refused, see :func:`load_model_weights`.)"""
+    import numpy as np
+    allowed = [np.ndarray, np.dtype]
+    if int(np.__version__.split('.')[0]) >= 2:
+        from numpy._core import multiarray
+    else:
+        from numpy.core import multiarray
+    allowed += [multiarray.scalar, multiarray._reconstruct]
+    allowed += [type(np.dtype(t)) for t in ('float64', 'float32', 'float16', 'int64', 'int32',
+                                            'uint8', 'bool')]
+    return allowed
+
+
+def load_model_weights(model: torch.nn.Module, checkpoint: str, strict: bool = True) -> dict:
+    """Load ``checkpoint`` (a file of ``tools/export.py`` or a plain state dict) into ``model``
+    with ``torch.load(weights_only=True)``. A full training checkpoint (optimizer, message hub)
+    is refused with a message that says to export it first.
+
+    Keys of training-only parts that the model lacks (``semantic_head.``, ``losses.``, ...) may be
+    absent from exported files; ``strict`` applies to everything else.
+
+    Returns:
+        dict: the checkpoint's ``meta`` (empty for a plain state dict).
+    """
+    if not osp.isfile(checkpoint):
+        raise FileNotFoundError(f'checkpoint file "{checkpoint}" does not exist')
+    try:
+        with torch.serialization.safe_globals(_weights_only_allowlist()):
+            ckpt = torch.load(checkpoint, map_location='cpu', weights_only=True)
+    except Exception as err:  # the unpickler names the refused global
+        lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
+        why = next((ln for ln in lines if 'Unsupported global' in ln), lines[0] if lines else '')
+        raise RuntimeError(
+            f'cannot load "{checkpoint}" weights-only ({why}). '
+            'A training checkpoint holds more than weights: write a weights-only file with '
+            '`python tools/export.py CKPT --out OUT` and load that.') from err
+    state = ckpt.get('state_dict', ckpt) if isinstance(ckpt, dict) else None
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise ValueError(f'"{checkpoint}" holds no state dict of tensors')
+    state = {k[len('module.'):] if k.startswith('module.') else k: v for k, v in state.items()}
+    from tgrip.models.tgrip import TRAINING_ONLY_PREFIXES
+    own = model.state_dict()
+    missing = [k for k in own if k not in state and not k.startswith(TRAINING_ONLY_PREFIXES)]
+    unexpected = [k for k in state if k not in own]
+    if strict and (missing or unexpected):
+        raise KeyError(f'"{checkpoint}" does not match the model: missing {missing[:5]} '
+                       f'({len(missing)}), unexpected {unexpected[:5]} ({len(unexpected)})')
+    model.load_state_dict({k: v for k, v in state.items() if k in own}, strict=False)
+    return dict(ckpt.get('meta', {})) if 'state_dict' in ckpt else {}
+
+
+def init_model(config: Union[str, Config], checkpoint: Optional[str] = None,
+               device: Union[str, torch.device] = 'cpu', cfg_options: Optional[dict] = None,
+               strict: bool = True) -> torch.nn.Module:
+    """Build the config's model in eval mode on ``device``, with the weights of ``checkpoint``.
+
+    Args:
+        config (str | Config): config file or loaded config (``--cfg-options`` already merged).
+        checkpoint (str, optional): weights (:func:`load_model_weights`); None = the model's own
+            initialisation (tests, benchmarks).
+        device (str | torch.device): where the model runs.
+        cfg_options (dict, optional): merged into a config given as a file.
+        strict (bool): refuse checkpoints whose keys do not match (training-only parts excepted).
+
+    Returns:
+        nn.Module: the model, with the config as ``model.cfg``.
+    """
+    from tgrip.registry import MODELS
+    from tgrip.utils import load_config, register_all_modules, resolve_semantic_refs
+    register_all_modules(init_default_scope=False)
+    if isinstance(config, str):
+        cfg = load_config(config, cfg_options)
+    elif isinstance(config, Config):
+        cfg = resolve_semantic_refs(config)
+    else:
+        raise TypeError(f'init_model: config must be a path or a Config, got {type(config)}')
+    init_default_scope(cfg.get('default_scope', 'tgrip'))
+    model = MODELS.build(cfg.model)
+    if checkpoint is not None:
+        load_model_weights(model, checkpoint, strict=strict)
+    model.cfg = cfg
+    return model.to(torch.device(device)).eval()
+
+
+def scene_frame_infos(cfg: Config, scene: Optional[str] = None, split: str = 'test') -> list:
+    """The per-frame infos of one scene (or all scenes) of a split, in time order, with the image
+    paths resolved as the dataset resolves them: the frames to feed a
+    :class:`~tgrip.apis.StreamingPredictor`.
+
+    Args:
+        cfg (Config): a config with ``{split}_dataloader.dataset`` (``ann_file``, ``data_root``,
+            ``data_prefix``).
+        scene (str, optional): scene name (or token); None = every scene of the split.
+        split (str): ``'test'``, ``'val'`` or ``'train'``.
+    """
+    import mmengine
+    dataset = cfg.get(f'{split}_dataloader', {}).get('dataset')
+    if dataset is None:
+        raise KeyError(f'config has no {split}_dataloader.dataset')
+    data_root = dataset.get('data_root') or ''
+    ann_file = dataset['ann_file']
+    if not osp.isabs(ann_file):
+        ann_file = osp.join(data_root, ann_file)
+    if not osp.isfile(ann_file):
+        raise FileNotFoundError(f'info file "{ann_file}" ({split}_dataloader.dataset.ann_file) '
+                                'does not exist; create it with tools/create_data.py')
+    samples = mmengine.load(ann_file)['data_list']
+    img_root = (dataset.get('data_prefix') or {}).get('img', '') or data_root
+    frames = []
+    for info in samples:
+        if scene is not None and scene not in (info.get('scene_name'), info.get('scene_token')):
+            continue
+        for cam in info['cams'].values():
+            cam['img_path'] = osp.join(img_root, cam['img_path'])
+        frames.append(info)
+    if not frames:
+        names = sorted({s.get('scene_name') for s in samples})
+        raise KeyError(f'scene {scene!r} is not in "{ann_file}"; scenes: {names}')
+    if scene is not None:
+        frames.sort(key=lambda i: i['timestamp'])  # the file is already in time order per scene
+    return frames
