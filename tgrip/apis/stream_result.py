@@ -24,6 +24,9 @@ class StreamResult:
         num_real_frames (int): distinct frames in the window (< T_in during warm-up).
         reset (bool): the state was reset at this frame (first frame, new scene or a gap).
         timings_ms (dict[str, float]): wall time of the stages of this step.
+        reset_reason (str, optional): why the state was reset (``'start'``, ``'scene change'``,
+            a timestamp gap).
+        images (Tensor, optional): (N, 3, H, W) uint8 network images of the present frame.
     """
     data_sample: BEVDataSample
     outputs: Dict[str, Tensor]
@@ -32,3 +35,4 @@ class StreamResult:
     reset: bool
     timings_ms: Dict[str, float] = field(default_factory=dict)
     reset_reason: Optional[str] = None
+    images: Optional[Tensor] = None

@@ -172,7 +172,8 @@ class StreamingPredictor:
         return dict(imgs=inputs['imgs'], img_shape=tuple(inputs['imgs'].shape[-2:]),
                     cam2img=inputs['cam2img'], cam2ego=inputs['cam2ego'],
                     ego2global=np.asarray(info['ego2global'], dtype=np.float64),
-                    token=info.get('token'), meta=packed['data_samples'].metainfo)
+                    token=info.get('token'), meta=packed['data_samples'].metainfo,
+                    raw_imgs=packed['inputs']['imgs'][0])
 
     def _window(self, frames: List[dict]) -> Dict[str, Tensor]:
         """Pose inputs of a window, as :class:`PackBEVInputs` computes them (float64 poses,
@@ -237,6 +238,7 @@ class StreamingPredictor:
         _sync(device)
         timings['image_features'] = 1000.0 * (time.perf_counter() - start)
         past = list(self._frames) if self.num_frames > 1 else []
+        present_imgs = frame.pop('raw_imgs')  # (N, 3, H, W) uint8: for pictures, not cached
         if self.num_frames > 1:
             self._frames.append(frame)
         real = past + [frame]
@@ -264,4 +266,4 @@ class StreamingPredictor:
         return StreamResult(data_sample=sample, outputs=outputs,
                             window_tokens=[f['token'] for f in window],
                             num_real_frames=len(real), reset=reason is not None,
-                            timings_ms=timings, reset_reason=reason)
+                            timings_ms=timings, reset_reason=reason, images=present_imgs)
