@@ -17,9 +17,13 @@ Sections (each optional, several may be given):
                       printed with the numbers).
     --model CONFIG    the network of the config: parameters (total, per top-level module, the
                       semantic head), forward latency (median of --repeats timed passes after
-                      --warmup passes; ``network`` = the inference forward without the semantic
-                      head, ``+semantic`` = with it (training-time head), ``predict`` = network +
-                      instance post-processing) and peak memory (CUDA: max_memory_allocated; CPU:
+                      --warmup passes, the modes interleaved round by round; ``network`` = the
+                      full-window inference forward without the semantic head, ``streaming`` =
+                      one frame of tgrip.apis.StreamingPredictor once its window is full (image
+                      features of the present frame only, the past frames' cached), with its
+                      ratio to ``network``; ``+semantic`` = with the semantic head
+                      (training-time head), ``predict`` = network + instance post-processing;
+                      ``--compile`` adds the torch.compile rows) and peak memory (CUDA: max_memory_allocated; CPU:
                       growth of the process's peak RSS, ru_maxrss) for each of --batch-sizes and
                       --precisions (fp32, bf16 via autocast), on --device. Inputs: one window of
                       the test split when its infos exist (repeated to the batch), else synthetic
@@ -52,6 +56,14 @@ def parse_args(argv=None):
     parser.add_argument('--precisions', nargs='+', choices=['fp32', 'bf16'], default=['fp32'],
                         help='--model: fp32 and / or bf16 autocast')
     parser.add_argument('--warmup', type=int, default=2, help='--model: untimed passes')
+    parser.add_argument('--no-streaming', action='store_true',
+                        help='--model: leave out the streaming row')
+    parser.add_argument('--compile', action='store_true',
+                        help='--model: also time the torch.compile path (compile time is '
+                        'spent in the warm-up passes)')
+    parser.add_argument('--train-step', action='store_true',
+                        help='--model: peak memory and time of one training step, with and '
+                        'without activation checkpointing (with_cp)')
     parser.add_argument('--threads', type=int, default=None,
                         help='torch intra-op threads (default: torch\'s); 1 gives stable CPU '
                         'figures on a shared machine')
@@ -85,7 +97,8 @@ def main(argv=None):
                               args.repeats, args.cfg_options, args.device)
     if args.model:
         rows += bench_model(args.model, args.batch_sizes, args.precisions, args.warmup,
-                            args.repeats, args.cfg_options, args.device)
+                            args.repeats, args.cfg_options, args.device,
+                            streaming=not args.no_streaming, compiled=args.compile)
     if args.metric:
         rows += bench_metric(args.metric, args.windows, args.repeats, args.cfg_options)
     info = machine()

@@ -19,7 +19,9 @@ def test_model_and_metric_sections(tmp_path, capsys):
     assert params['total'] == sum(params['per_module'].values())
     assert params['semantic_head'] > 0 and params['inference'] < params['total']
     timed = [r for r in rows if r['section'] == 'model' and r['mode'] != 'params']
-    assert {r['mode'] for r in timed} == {'network', '+semantic', 'predict'}
+    assert {r['mode'] for r in timed} == {'network', 'streaming', '+semantic', 'predict'}
+    stream = [r for r in timed if r['mode'] == 'streaming'][0]
+    assert stream['ratio_to_network'] > 0 and len(stream['times_ms']) == 1
     assert all(r['latency_ms'] > 0 and r['inputs'] == 'synthetic' for r in timed)
     assert timed[0]['img_shape'] == (1, 3, 6, 3, 112, 200)
     metric = [r for r in rows if r['section'] == 'metric'][0]
@@ -30,5 +32,6 @@ def test_model_and_metric_sections(tmp_path, capsys):
     assert metric['grid'] == grid and metric['postprocess_ms_per_window'] > 0
     table = capsys.readouterr().out
     assert '| model |' in table and '| metric |' in table and 'ms/window' in table
+    assert 'streaming (per frame, window full)' in table and 'x network' in table
     saved = json.loads(out.read_text())
     assert saved['machine']['torch_threads'] == 1 and len(saved['rows']) == len(rows)

@@ -27,7 +27,7 @@ from tgrip.structures import BEVDataSample
 
 from .stream_result import StreamResult
 
-__all__ = ['StreamingPredictor', 'frame_pipeline_cfg']
+__all__ = ['StreamingPredictor', 'frame_pipeline_cfg', 'forward_from_img_feats']
 
 # pipeline steps that need the future frames or the annotations: not run on a live frame
 TARGET_TRANSFORMS = ('GenerateBEVTargets', 'LoadSemanticTargets')
@@ -42,6 +42,30 @@ def frame_pipeline_cfg(pipeline: Sequence[dict],
     if not any(t['type'] == 'PackBEVInputs' for t in steps):
         raise ValueError('StreamingPredictor: the pipeline has no PackBEVInputs step')
     return steps
+
+
+def forward_from_img_feats(model, levels: List[Tensor], inputs: Dict[str, Tensor],
+                           img_shape: Sequence[int]) -> Dict[str, Tensor]:
+    """Everything of ``TGRIP._forward`` after the image features (no semantic head): view
+    transform of all T_in frames into the present grid, BEV neck, temporal module (+ ego-motion
+    channels), heads.
+
+    Args:
+        model (TGRIP): the model.
+        levels (list[Tensor]): per level (B, T_in, N, C, H_f, W_f) (``extract_img_feats``).
+        inputs (dict): ``cam2img``, ``cam2ego``, ``ego2present``, ``ego_prev2cur``, ``bev_aug``.
+        img_shape (tuple[int, int]): (H, W) of the network images.
+
+    Returns:
+        dict[str, Tensor]: the head outputs, as ``TGRIP._forward``.
+    """
+    bev = model.encode_bev(levels, inputs, tuple(img_shape))
+    if model.bev_neck is not None:
+        bev = model.bev_neck(bev)
+    ego = None
+    if getattr(model.temporal, 'ego_channels', 0):
+        ego = ego_motion_vectors(inputs['ego_prev2cur']).to(bev.dtype)
+    return dict(model.head(model.temporal(bev, ego)))
 
 
 def _sync(device: torch.device) -> None:
@@ -194,17 +218,8 @@ class StreamingPredictor:
     # ------------------------------------------------------------------ network
     def forward_features(self, levels: List[Tensor], inputs: Dict[str, Tensor],
                          img_shape: Sequence[int]) -> Dict[str, Tensor]:
-        """Everything after the image features, as ``TGRIP._forward`` runs it (no semantic
-        head): view transform of all T_in frames into the present grid, BEV neck, temporal
-        module (+ ego-motion channels), heads."""
-        model = self.model
-        bev = model.encode_bev(levels, inputs, tuple(img_shape))
-        if model.bev_neck is not None:
-            bev = model.bev_neck(bev)
-        ego = None
-        if getattr(model.temporal, 'ego_channels', 0):
-            ego = ego_motion_vectors(inputs['ego_prev2cur']).to(bev.dtype)
-        return dict(model.head(model.temporal(bev, ego)))
+        """:func:`forward_from_img_feats` with this predictor's model."""
+        return forward_from_img_feats(self.model, levels, inputs, img_shape)
 
     def _data_sample(self, outputs: Dict[str, Tensor], meta: dict) -> BEVDataSample:
         instances = predict_instances(outputs['segmentation'], outputs['flow'],

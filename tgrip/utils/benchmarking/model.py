@@ -1,11 +1,12 @@
 """Parameters, forward latency and peak memory of a config's network."""
+import copy
 import os.path as osp
 import statistics
 import time
 
 from tgrip.utils.config_loading import load_config
 
-__all__ = ['bench_model']
+__all__ = ['bench_model', 'streaming_step', 'compile_model', 'default_device']
 
 
 def _model_inputs(cfg, batch_size: int, device):
@@ -78,9 +79,69 @@ def _cpu_peak_end(kind: str) -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _accelerator(dev):
+    """The torch device module of a non-CPU device (``torch.<type>``: synchronize / memory
+    statistics), or None on CPU; written without naming a device type."""
+    import torch
+    return None if dev.type == 'cpu' else getattr(torch, dev.type)
+
+
+def default_device():
+    """The current accelerator if torch has one, else the CPU."""
+    import torch
+    acc = getattr(torch, 'accelerator', None)
+    if acc is not None and acc.is_available():
+        return acc.current_accelerator()
+    return torch.device('cpu')
+
+
+def compile_model(model):
+    """``torch.compile`` the stages of a TGRIP (backbone, neck, BEV encoder, BEV neck, temporal
+    module, head) in place, so the full window and the streaming step both use them."""
+    import torch
+    for name in ('backbone', 'neck', 'bev_encoder', 'bev_neck', 'temporal', 'head'):
+        module = getattr(model, name, None)
+        if module is not None:
+            module.compile()
+    return model
+
+
+def streaming_step(model, inputs):
+    """One steady-state streaming step on a preprocessed window: the image features of the
+    present frame only, the cached ones of the T_in - 1 past frames, then the view transform of
+    all frames, temporal module and heads (:func:`tgrip.apis.forward_from_img_feats`).
+
+    Returns:
+        callable: runs one step and returns the outputs.
+    """
+    import torch
+
+    from tgrip.apis import forward_from_img_feats
+    imgs = inputs['imgs']
+    with torch.no_grad():
+        cached = model.extract_img_feats(imgs[:, :-1]) if imgs.shape[1] > 1 else None
+    img_shape = tuple(imgs.shape[-2:])
+
+    def step():
+        new = model.extract_img_feats(imgs[:, -1:])
+        levels = new if cached is None else [torch.cat([c, n], 1) for c, n in zip(cached, new)]
+        return forward_from_img_feats(model, levels, inputs, img_shape)
+    return step
+
+
 def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
-                cfg_options=None, device=None) -> list:
-    """Parameters, latency and peak memory of the config's model."""
+                cfg_options=None, device=None, streaming: bool = True,
+                compiled: bool = False) -> list:
+    """Parameters, latency and peak memory of the config's model.
+
+    Timed modes: ``network`` (full-window forward, no semantic head), ``streaming`` (one
+    steady-state frame, see :func:`streaming_step`), ``+semantic`` and ``predict``. The timed
+    passes of all modes are interleaved (one pass of each mode per round), so a change of the
+    machine's load affects all modes alike; peak memory comes from each mode's first warm-up
+    pass, run alone. ``compiled`` adds the same rows with :func:`compile_model` applied.
+    """
+    import contextlib
+
     import torch
     from mmengine.registry import init_default_scope
 
@@ -88,7 +149,8 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     register_all_modules(init_default_scope=False)
     cfg = load_config(config, cfg_options)  # + --cfg-options, teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
-    dev = torch.device(device or ('cuda' if torch.cuda.is_available() else 'cpu'))
+    dev = torch.device(device) if device else default_device()
+    acc = _accelerator(dev)
     name = osp.basename(config)
     rows = []
     torch.manual_seed(0)
@@ -101,53 +163,67 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                      inference=total - semantic - counts.get('loss_weighting', 0) -
                      counts.get('losses', 0), semantic_head=semantic, per_module=counts))
     model = model.to(dev).eval()
-    cuda = dev.type == 'cuda'
 
     def sync():
-        if cuda:
-            torch.cuda.synchronize(dev)
+        if acc is not None:
+            acc.synchronize(dev)
 
-    img_shape = None
+    variants = [('eager', model)]
+    if compiled:
+        variants.append(('compiled', compile_model(copy.deepcopy(model))))
     for bs in batch_sizes:
         _, batch, source = _model_inputs(cfg, bs, dev) if bs != 1 else (None, batch, source)
         data = model.data_preprocessor(batch, False)
         inputs = {k: v.to(dev) if hasattr(v, 'to') else v for k, v in data['inputs'].items()}
         img_shape = tuple(inputs['imgs'].shape)
-        for precision in precisions:
-            if precision == 'bf16':
-                ctx = lambda: torch.autocast(dev.type, dtype=torch.bfloat16)  # noqa: E731
-            else:
-                import contextlib
-                ctx = contextlib.nullcontext
-            modes = [('network', lambda: model._forward(inputs, with_semantic=False))]
-            if model.semantic_head is not None:
-                modes.append(('+semantic', lambda: model._forward(inputs, with_semantic=True)))
-            modes.append(('predict', lambda: model.predict(inputs, None)))
-            for mode, fn in modes:
-                if cuda:
-                    torch.cuda.empty_cache()
-                    torch.cuda.reset_peak_memory_stats(dev)
-                    base = torch.cuda.memory_allocated(dev)
-                if not cuda:
-                    rss0, rss_kind = _cpu_peak_start()
-                times = []
-                with torch.no_grad(), ctx():
-                    for i in range(warmup + repeats):
-                        sync()
-                        start = time.perf_counter()
-                        fn()
-                        sync()
-                        if i >= warmup:
-                            times.append(1000.0 * (time.perf_counter() - start))
-                if cuda:
-                    peak = (torch.cuda.max_memory_allocated(dev) - base) / 2**20
-                    mem_kind = 'cuda max_memory_allocated'
+        for variant, net in variants:
+            for precision in precisions:
+                if precision == 'bf16':
+                    ctx = lambda: torch.autocast(dev.type, dtype=torch.bfloat16)  # noqa: E731
                 else:
-                    peak = _cpu_peak_end(rss_kind) - rss0
-                    mem_kind = f'peak RSS over the start ({rss_kind})'
-                rows.append(dict(section='model', config=name, mode=mode, batch_size=bs,
-                                 precision=precision, device=dev.type, inputs=source,
-                                 img_shape=img_shape, latency_ms=statistics.median(times),
-                                 latency_min_ms=min(times), repeats=repeats, warmup=warmup,
-                                 peak_mib=peak, memory=mem_kind))
+                    ctx = contextlib.nullcontext
+                modes = [('network', lambda net=net: net._forward(inputs, with_semantic=False))]
+                if streaming:
+                    with ctx():
+                        modes.append(('streaming', streaming_step(net, inputs)))
+                if net.semantic_head is not None:
+                    modes.append(('+semantic',
+                                  lambda net=net: net._forward(inputs, with_semantic=True)))
+                modes.append(('predict', lambda net=net: net.predict(inputs, None)))
+                peaks, times = {}, {mode: [] for mode, _ in modes}
+                with torch.no_grad(), ctx():
+                    for mode, fn in modes:  # warm-up, alone: peak memory of each mode
+                        if acc is not None:
+                            acc.empty_cache()
+                            acc.reset_peak_memory_stats(dev)
+                            base = acc.memory_allocated(dev)
+                        else:
+                            rss0, rss_kind = _cpu_peak_start()
+                        for _ in range(max(warmup, 1)):
+                            fn()
+                            sync()
+                        if acc is not None:
+                            peaks[mode] = ((acc.max_memory_allocated(dev) - base) / 2**20,
+                                           f'{dev.type} max_memory_allocated')
+                        else:
+                            peaks[mode] = (_cpu_peak_end(rss_kind) - rss0,
+                                           f'peak RSS over the start ({rss_kind})')
+                    for _ in range(repeats):  # timed rounds, modes interleaved
+                        for mode, fn in modes:
+                            sync()
+                            start = time.perf_counter()
+                            fn()
+                            sync()
+                            times[mode].append(1000.0 * (time.perf_counter() - start))
+                full = statistics.median(times['network'])
+                for mode, _ in modes:
+                    median = statistics.median(times[mode])
+                    rows.append(dict(section='model', config=name, mode=mode, batch_size=bs,
+                                     precision=precision, variant=variant, device=dev.type,
+                                     inputs=source, img_shape=img_shape, latency_ms=median,
+                                     latency_min_ms=min(times[mode]), repeats=repeats,
+                                     warmup=warmup, peak_mib=peaks[mode][0],
+                                     memory=peaks[mode][1],
+                                     ratio_to_network=median / full,
+                                     times_ms=times[mode]))
     return rows

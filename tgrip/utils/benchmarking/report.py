@@ -15,8 +15,11 @@ def machine() -> dict:
         pass
     info = dict(cpu=cpu, cores=os.cpu_count(), python=platform.python_version(),
                 torch=torch.__version__, torch_threads=torch.get_num_threads())
-    if torch.cuda.is_available():
-        info['gpu'] = torch.cuda.get_device_name(0)
+    acc = getattr(torch, 'accelerator', None)
+    if acc is not None and acc.is_available():
+        dev = acc.current_accelerator()
+        names = getattr(getattr(torch, dev.type), 'get_device_name', None)
+        info['accelerator'] = names(0) if names else dev.type
     return info
 
 
@@ -42,12 +45,23 @@ def format_table(rows) -> str:
             lines.append(f'| model | {r["config"]} | parameters | {r["total"] / 1e6:.3f} M total'
                          f', {r["inference"] / 1e6:.3f} M at inference, semantic head '
                          f'{r["semantic_head"] / 1e6:.3f} M ({per}) |')
+        elif r['section'] == 'model' and r['mode'] == 'train_step':
+            lines.append(f'| model | {r["config"]} | one training step, batch '
+                         f'{r["batch_size"]}, {r["device"]}, imgs {r["img_hw"][0]}x'
+                         f'{r["img_hw"][1]}, BEV {r["bev_size"][0]}x{r["bev_size"][1]}, '
+                         f'with_cp={r["with_cp"]} | {r["latency_ms"]:.0f} ms, peak '
+                         f'{r["peak_mib"]:.0f} MiB ({r["memory"]}) |')
         elif r['section'] == 'model':
             shape = 'x'.join(map(str, r['img_shape']))
-            lines.append(f'| model | {r["config"]} | {r["mode"]}, batch {r["batch_size"]}, '
-                         f'{r["precision"]}, {r["device"]}, imgs {shape}, median of '
-                         f'{r["repeats"]} after {r["warmup"]} warm-up | '
-                         f'{r["latency_ms"]:.1f} ms, peak {r["peak_mib"]:.0f} MiB '
+            variant = '' if r.get('variant', 'eager') == 'eager' else f', {r["variant"]}'
+            ratio = '' if r['mode'] == 'network' or 'ratio_to_network' not in r else \
+                f', {r["ratio_to_network"]:.2f}x network'
+            what = 'streaming (per frame, window full)' if r['mode'] == 'streaming' \
+                else r['mode']
+            lines.append(f'| model | {r["config"]} | {what}, batch {r["batch_size"]}, '
+                         f'{r["precision"]}{variant}, {r["device"]}, imgs {shape}, median of '
+                         f'{r["repeats"]} interleaved after {r["warmup"]} warm-up | '
+                         f'{r["latency_ms"]:.1f} ms{ratio}, peak {r["peak_mib"]:.0f} MiB '
                          f'({r["memory"]}) |')
         elif r['section'] == 'metric':
             lines.append(f'| metric | {r["config"]} | {r["grid"][0]}x{r["grid"][1]} grid, '
