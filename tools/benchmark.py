@@ -56,11 +56,18 @@ def parse_args(argv=None):
     parser.add_argument('--precisions', nargs='+', choices=['fp32', 'bf16'], default=['fp32'],
                         help='--model: fp32 and / or bf16 autocast')
     parser.add_argument('--warmup', type=int, default=2, help='--model: untimed passes')
+    parser.add_argument('--modes', nargs='+', default=None,
+                        choices=['network', 'streaming', '+semantic', 'predict'],
+                        help='--model: only these timed modes (network is always kept: the '
+                        'ratios refer to it)')
     parser.add_argument('--no-streaming', action='store_true',
                         help='--model: leave out the streaming row')
     parser.add_argument('--compile', action='store_true',
                         help='--model: also time the torch.compile path (compile time is '
                         'spent in the warm-up passes)')
+    parser.add_argument('--reference-attention', action='store_true',
+                        help='--model: also time the per-level reference deformable attention '
+                        '(the fast path\'s baseline), interleaved')
     parser.add_argument('--train-step', action='store_true',
                         help='--model: peak memory and time of one training step, with and '
                         'without activation checkpointing (with_cp)')
@@ -98,7 +105,8 @@ def main(argv=None):
     if args.model:
         rows += bench_model(args.model, args.batch_sizes, args.precisions, args.warmup,
                             args.repeats, args.cfg_options, args.device,
-                            streaming=not args.no_streaming, compiled=args.compile)
+                            streaming=not args.no_streaming, compiled=args.compile,
+                            modes=args.modes, reference=args.reference_attention)
     if args.metric:
         rows += bench_metric(args.metric, args.windows, args.repeats, args.cfg_options)
     info = machine()

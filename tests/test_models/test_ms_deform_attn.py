@@ -232,3 +232,34 @@ def test_module_dtype_follows_inputs(dtype):
     out = attn(torch.randn(1, 5, 4, dtype=dtype), torch.rand(1, 5, 2, dtype=dtype),
                torch.randn(1, 12, 4, dtype=dtype), [(3, 4)])
     assert out.dtype == dtype and out.shape == (1, 5, 4)
+
+
+@pytest.mark.parametrize('shapes', [[(7, 9)], [(6, 8), (6, 8)], [(6, 8), (3, 4), (6, 8)]])
+def test_fast_path_equals_reference(shapes):
+    """ms_deform_attn (fast: grouped levels, channels-last values, point-major sums) equals the
+    per-level reference within float rounding, for one level, equal-shape levels (the temporal
+    self-attention's case) and mixed shapes; samples outside the map included."""
+    gen = torch.Generator().manual_seed(0)
+    bs, num_query, heads, dims, points = 2, 11, 3, 5, 4
+    num_value = sum(h * w for h, w in shapes)
+    value = torch.randn(bs, num_value, heads, dims, generator=gen)
+    loc = torch.rand(bs, num_query, heads, len(shapes), points, 2, generator=gen) * 1.4 - 0.2
+    weights = torch.rand(bs, num_query, heads, len(shapes), points, generator=gen)
+    fast = ms_deform_attn(value, shapes, loc, weights)
+    ref = msda_mod.ms_deform_attn_pytorch(value, shapes, loc, weights)
+    with msda_mod.reference_attention():
+        assert torch.equal(ms_deform_attn(value, shapes, loc, weights), ref)
+    assert fast.shape == ref.shape == (bs, num_query, heads * dims)
+    torch.testing.assert_close(fast, ref, rtol=1e-6, atol=1e-6)
+    # and in float64, where rounding is negligible, to 1e-12
+    fast64 = msda_mod.ms_deform_attn_fast(value.double(), shapes, loc.double(), weights.double())
+    ref64 = msda_mod.ms_deform_attn_pytorch(value.double(), shapes, loc.double(),
+                                            weights.double())
+    torch.testing.assert_close(fast64, ref64, rtol=1e-12, atol=1e-12)
+    # gradients flow to values, locations and weights alike
+    v, lo, wt = (t.clone().requires_grad_() for t in (value, loc, weights))
+    msda_mod.ms_deform_attn_fast(v, shapes, lo, wt).square().sum().backward()
+    v2, lo2, wt2 = (t.clone().requires_grad_() for t in (value, loc, weights))
+    msda_mod.ms_deform_attn_pytorch(v2, shapes, lo2, wt2).square().sum().backward()
+    for a, b in ((v, v2), (lo, lo2), (wt, wt2)):
+        torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=1e-5)

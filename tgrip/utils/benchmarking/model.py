@@ -131,14 +131,18 @@ def streaming_step(model, inputs):
 
 def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                 cfg_options=None, device=None, streaming: bool = True,
-                compiled: bool = False) -> list:
+                compiled: bool = False, modes=None, reference: bool = False) -> list:
     """Parameters, latency and peak memory of the config's model.
 
     Timed modes: ``network`` (full-window forward, no semantic head), ``streaming`` (one
     steady-state frame, see :func:`streaming_step`), ``+semantic`` and ``predict``. The timed
     passes of all modes are interleaved (one pass of each mode per round), so a change of the
     machine's load affects all modes alike; peak memory comes from each mode's first warm-up
-    pass, run alone. ``compiled`` adds the same rows with :func:`compile_model` applied.
+    pass, run alone. ``compiled`` adds the same rows with :func:`compile_model` applied;
+    ``modes`` (e.g. ``('network', 'streaming')``) keeps only those timed modes; ``reference``
+    adds the rows of the same model with the per-level reference deformable attention
+    (:func:`tgrip.models.layers.ms_deform_attn.reference_attention`). Every ratio is to the
+    eager ``network`` row of the same precision.
     """
     import contextlib
 
@@ -168,62 +172,75 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
         if acc is not None:
             acc.synchronize(dev)
 
-    variants = [('eager', model)]
+    selected = set(modes or ())
+    from tgrip.models.layers.ms_deform_attn import reference_attention
+    # (name, network, context of its calls); all variants' passes are interleaved
+    variants = [('eager', model, contextlib.nullcontext)]
+    if reference:
+        variants.append(('reference attention', model, reference_attention))
     if compiled:
-        variants.append(('compiled', compile_model(copy.deepcopy(model))))
+        variants.append(('compiled', compile_model(copy.deepcopy(model)),
+                         contextlib.nullcontext))
     for bs in batch_sizes:
         _, batch, source = _model_inputs(cfg, bs, dev) if bs != 1 else (None, batch, source)
         data = model.data_preprocessor(batch, False)
         inputs = {k: v.to(dev) if hasattr(v, 'to') else v for k, v in data['inputs'].items()}
         img_shape = tuple(inputs['imgs'].shape)
-        for variant, net in variants:
-            for precision in precisions:
-                if precision == 'bf16':
-                    ctx = lambda: torch.autocast(dev.type, dtype=torch.bfloat16)  # noqa: E731
-                else:
-                    ctx = contextlib.nullcontext
-                modes = [('network', lambda net=net: net._forward(inputs, with_semantic=False))]
+        for precision in precisions:
+            if precision == 'bf16':
+                ctx = lambda: torch.autocast(dev.type, dtype=torch.bfloat16)  # noqa: E731
+            else:
+                ctx = contextlib.nullcontext
+            runs = []  # (variant, mode, fn, variant context)
+            for variant, net, vctx in variants:
+                modes_v = [('network', lambda net=net: net._forward(inputs, with_semantic=False))]
                 if streaming:
-                    with ctx():
-                        modes.append(('streaming', streaming_step(net, inputs)))
+                    with ctx(), vctx():
+                        modes_v.append(('streaming', streaming_step(net, inputs)))
                 if net.semantic_head is not None:
-                    modes.append(('+semantic',
-                                  lambda net=net: net._forward(inputs, with_semantic=True)))
-                modes.append(('predict', lambda net=net: net.predict(inputs, None)))
-                peaks, times = {}, {mode: [] for mode, _ in modes}
-                with torch.no_grad(), ctx():
-                    for mode, fn in modes:  # warm-up, alone: peak memory of each mode
-                        if acc is not None:
-                            acc.empty_cache()
-                            acc.reset_peak_memory_stats(dev)
-                            base = acc.memory_allocated(dev)
-                        else:
-                            rss0, rss_kind = _cpu_peak_start()
+                    modes_v.append(('+semantic',
+                                    lambda net=net: net._forward(inputs, with_semantic=True)))
+                modes_v.append(('predict', lambda net=net: net.predict(inputs, None)))
+                if selected:
+                    modes_v = [(m, fn) for m, fn in modes_v if m in selected or m == 'network']
+                runs += [(variant, m, fn, vctx) for m, fn in modes_v]
+            peaks, times = {}, {(v, m): [] for v, m, _, _ in runs}
+            with torch.no_grad(), ctx():
+                for variant, mode, fn, vctx in runs:  # warm-up, alone: peak memory of each
+                    if acc is not None:
+                        acc.empty_cache()
+                        acc.reset_peak_memory_stats(dev)
+                        base = acc.memory_allocated(dev)
+                    else:
+                        rss0, rss_kind = _cpu_peak_start()
+                    with vctx():
                         for _ in range(max(warmup, 1)):
                             fn()
                             sync()
-                        if acc is not None:
-                            peaks[mode] = ((acc.max_memory_allocated(dev) - base) / 2**20,
-                                           f'{dev.type} max_memory_allocated')
-                        else:
-                            peaks[mode] = (_cpu_peak_end(rss_kind) - rss0,
-                                           f'peak RSS over the start ({rss_kind})')
-                    for _ in range(repeats):  # timed rounds, modes interleaved
-                        for mode, fn in modes:
+                    if acc is not None:
+                        peaks[variant, mode] = (
+                            (acc.max_memory_allocated(dev) - base) / 2**20,
+                            f'{dev.type} max_memory_allocated')
+                    else:
+                        peaks[variant, mode] = (_cpu_peak_end(rss_kind) - rss0,
+                                                f'peak RSS over the start ({rss_kind})')
+                for _ in range(repeats):  # timed rounds, every variant and mode interleaved
+                    for variant, mode, fn, vctx in runs:
+                        with vctx():
                             sync()
                             start = time.perf_counter()
                             fn()
                             sync()
-                            times[mode].append(1000.0 * (time.perf_counter() - start))
-                full = statistics.median(times['network'])
-                for mode, _ in modes:
-                    median = statistics.median(times[mode])
-                    rows.append(dict(section='model', config=name, mode=mode, batch_size=bs,
-                                     precision=precision, variant=variant, device=dev.type,
-                                     inputs=source, img_shape=img_shape, latency_ms=median,
-                                     latency_min_ms=min(times[mode]), repeats=repeats,
-                                     warmup=warmup, peak_mib=peaks[mode][0],
-                                     memory=peaks[mode][1],
-                                     ratio_to_network=median / full,
-                                     times_ms=times[mode]))
+                        times[variant, mode].append(1000.0 * (time.perf_counter() - start))
+            full = statistics.median(times['eager', 'network'])
+            for variant, mode, _, _ in runs:
+                median = statistics.median(times[variant, mode])
+                rows.append(dict(section='model', config=name, mode=mode, batch_size=bs,
+                                 precision=precision, variant=variant, device=dev.type,
+                                 inputs=source, img_shape=img_shape, latency_ms=median,
+                                 latency_min_ms=min(times[variant, mode]), repeats=repeats,
+                                 warmup=warmup, peak_mib=peaks[variant, mode][0],
+                                 memory=peaks[variant, mode][1],
+                                 ratio_to_network=median / full,
+                                 times_ms=times[variant, mode]))
     return rows

@@ -54,7 +54,8 @@ def format_table(rows) -> str:
         elif r['section'] == 'model':
             shape = 'x'.join(map(str, r['img_shape']))
             variant = '' if r.get('variant', 'eager') == 'eager' else f', {r["variant"]}'
-            ratio = '' if r['mode'] == 'network' or 'ratio_to_network' not in r else \
+            first = r['mode'] == 'network' and r.get('variant', 'eager') == 'eager'
+            ratio = '' if first or 'ratio_to_network' not in r else \
                 f', {r["ratio_to_network"]:.2f}x network'
             what = 'streaming (per frame, window full)' if r['mode'] == 'streaming' \
                 else r['mode']
