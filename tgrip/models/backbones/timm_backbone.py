@@ -24,6 +24,7 @@ from mmengine.model import BaseModule
 from torch import Tensor
 
 from tgrip.registry import MODELS
+from ..utils.checkpointing import checkpoint_module, use_checkpoint
 
 __all__ = ['TimmBackbone']
 
@@ -55,6 +56,9 @@ class TimmBackbone(BaseModule):
             briefly during construction and are freed before any forward).
         init_cfg (dict, optional): must be None: the weights are final after construction (use
             ``pretrained`` for a checkpoint), so a config's init_cfg would be silently ignored.
+        with_cp (bool): activation checkpointing of the whole network in training
+            (:func:`tgrip.models.utils.checkpointing.checkpoint_module`: recomputed in the
+            backward pass, batch-norm statistics updated once). Default False.
         **timm_kwargs: extra ``timm.create_model`` arguments (e.g. ``drop_path_rate``).
 
     Attributes:
@@ -68,6 +72,7 @@ class TimmBackbone(BaseModule):
                  pretrained: Optional[str] = None,
                  build_on_meta: Optional[bool] = None,
                  init_cfg: Optional[dict] = None,
+                 with_cp: bool = False,
                  **timm_kwargs) -> None:
         if init_cfg is not None:
             raise ValueError('TimmBackbone: init_cfg is not supported; pass a local checkpoint '
@@ -87,6 +92,7 @@ class TimmBackbone(BaseModule):
             arch = model_name.split('.')[0]
             build_on_meta = pretrained is not None or arch.startswith(_DEFAULT_INIT_FAMILIES)
         self.model = self._build(build_on_meta, timm_kwargs)
+        self.with_cp = bool(with_cp)
         info = self.model.feature_info
         self.out_channels: Tuple[int, ...] = tuple(info.channels())
         self.strides: Tuple[int, ...] = tuple(info.reduction())
@@ -196,4 +202,6 @@ class TimmBackbone(BaseModule):
         """
         if imgs.dim() != 4:
             raise ValueError(f'TimmBackbone expects (B*N, 3, H, W) images, got {tuple(imgs.shape)}')
+        if use_checkpoint(self, self.with_cp):
+            return list(checkpoint_module(self.model, imgs))
         return list(self.model(imgs))

@@ -75,6 +75,8 @@ from torch import nn
 from tgrip.geometry.bev_grid import bev_grid_size, bev_sample_points
 from tgrip.registry import MODELS
 
+from ..utils.checkpointing import checkpoint_module, use_checkpoint
+
 from .bevformer_layer import BEVFormerLayer  # noqa: F401 (registers it)
 from .spatial_cross_attention import SpatialCrossAttention
 from .temporal_self_attention import bev_reference_points
@@ -116,6 +118,8 @@ class BEVFormerEncoder(nn.Module):
         pillar_xy (str): ``'gt_sample'`` (default) or ``'cell_centre'``.
         projection (str): ``'default'`` or ``'official'``.
         aug_order (str): ``'present_first'`` (default) or ``'after_ego'``.
+        with_cp (bool): activation checkpointing of every layer of every frame in training
+            (recomputed in the backward pass; same result, RNG state preserved for dropout).
     """
 
     def __init__(self, bev_grid: dict, embed_dims: int = 128, num_layers: int = 6,
@@ -125,8 +129,9 @@ class BEVFormerEncoder(nn.Module):
                  history_no_grad: bool = False, eps: float = 1e-5,
                  layer_cfg: Optional[dict] = None, query_as_pos: bool = False,
                  pillar_xy: str = 'gt_sample', projection: str = 'default',
-                 aug_order: str = 'present_first'):
+                 aug_order: str = 'present_first', with_cp: bool = False):
         super().__init__()
+        self.with_cp = bool(with_cp)
         for name, value, allowed in (('pillar_xy', pillar_xy, PILLAR_XY),
                                      ('projection', projection, PROJECTIONS),
                                      ('aug_order', aug_order, AUG_ORDERS)):
@@ -317,9 +322,12 @@ class BEVFormerEncoder(nn.Module):
             with ctx:
                 value, shapes = SpatialCrossAttention.flatten_img_feats([f[:, t] for f in feats])
                 query = query0
+                use_cp = use_checkpoint(self, self.with_cp)
                 for layer in self.layers:
-                    query = layer(query, (h, w), value, shapes, ref_cam[:, t], bev_mask[:, t],
-                                  prev_bev=prev, query_pos=pos, reference_points_bev=ref_bev)
+                    args = (query, (h, w), value, shapes, ref_cam[:, t], bev_mask[:, t])
+                    kwargs = dict(prev_bev=prev, query_pos=pos, reference_points_bev=ref_bev)
+                    query = checkpoint_module(layer, *args, **kwargs) if use_cp \
+                        else layer(*args, **kwargs)
             outputs.append(query)
             prev = query
         bev = torch.stack(outputs, 1)  # (B, T, H*W, C)

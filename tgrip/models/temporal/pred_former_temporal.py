@@ -31,6 +31,8 @@ from mmengine.model import BaseModule, trunc_normal_init
 from torch import Tensor, nn
 
 from tgrip.registry import MODELS
+
+from ..utils.checkpointing import checkpoint_module, use_checkpoint
 from .diff_motion_module import DiffMotionModule
 from .triplet_tst_block import TripletTSTBlock
 
@@ -88,6 +90,8 @@ class PredFormerTemporal(BaseModule):
             :class:`DiffMotionModule`). Default False.
         pos_embed_float32_angles (bool): the authors' float32 positional-table angles (see
             :func:`sinusoidal_embedding`). Default False.
+        with_cp (bool): activation checkpointing of every block in training (recomputed in the
+            backward pass; same result, RNG state preserved for dropout). Default False.
     """
 
     def __init__(self,
@@ -108,8 +112,10 @@ class PredFormerTemporal(BaseModule):
                  input_skip: bool = False,
                  motion_transpose_logits: bool = False,
                  pos_embed_float32_angles: bool = False,
+                 with_cp: bool = False,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
+        self.with_cp = bool(with_cp)
         bev_h, bev_w = (int(s) for s in bev_size)
         if bev_h % patch_size or bev_w % patch_size:
             raise ValueError(f'PredFormerTemporal: bev_size {(bev_h, bev_w)} must be divisible by '
@@ -190,7 +196,10 @@ class PredFormerTemporal(BaseModule):
         pos = self.pos_embed.to(tokens.dtype)
         tokens, queries = tokens + pos, queries + pos
         for block in self.blocks:
-            queries = block(queries, tokens)
+            if use_checkpoint(self, self.with_cp):
+                queries = checkpoint_module(block, queries, tokens)
+            else:
+                queries = block(queries, tokens)
 
         out = self.out_proj(self.out_norm(queries))  # (B, T_in, P, C_out)
         out = out.view(b, t, gh, gw, -1).permute(0, 1, 4, 2, 3).reshape(b, -1, gh, gw)

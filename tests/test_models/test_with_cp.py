@@ -1,0 +1,46 @@
+"""Activation checkpointing (``with_cp``) of the backbone, the BEV encoder and the temporal module
+changes memory, not results: the same outputs and gradients in training mode (dropout
+included, the RNG state is preserved through the recomputation)."""
+import copy
+
+import torch
+from mmengine.registry import init_default_scope
+
+from tests.fixtures.bev_batch import collate, make_window, tiny_model_cfg
+from tgrip.registry import MODELS
+
+
+def _run(model, inputs):
+    torch.manual_seed(123)  # the same dropout masks in both runs
+    outputs = model._forward(inputs, with_semantic=False)
+    sum(v.float().square().mean() for v in outputs.values()).backward()
+    return outputs, {n: p.grad.clone() for n, p in model.named_parameters()
+                     if p.grad is not None}
+
+
+def test_with_cp_gives_the_same_outputs_and_gradients():
+    init_default_scope('tgrip')
+    cfg = tiny_model_cfg()
+    torch.manual_seed(0)
+    plain = MODELS.build(copy.deepcopy(cfg.model))
+    cfg.model.backbone.with_cp = True
+    cfg.model.bev_encoder.with_cp = True
+    cfg.model.temporal.with_cp = True
+    cp = MODELS.build(copy.deepcopy(cfg.model))
+    cp.load_state_dict(plain.state_dict())
+    assert cp.backbone.with_cp and cp.bev_encoder.with_cp and cp.temporal.with_cp
+    inputs = plain.data_preprocessor(collate([make_window(seed=0)]), True)['inputs']
+    plain.train()
+    cp.train()
+    out_a, grad_a = _run(plain, inputs)
+    out_b, grad_b = _run(cp, inputs)
+    for name in out_a:
+        torch.testing.assert_close(out_b[name], out_a[name], rtol=1e-5, atol=1e-6)
+    assert grad_a.keys() == grad_b.keys() and len(grad_a) > 100
+    for name in grad_a:
+        torch.testing.assert_close(grad_b[name], grad_a[name], rtol=1e-4, atol=1e-6,
+                                   msg=lambda m, n=name: f'{n}: {m}')
+    # batch-norm statistics were updated once (not again in the recomputation): eval agrees
+    with torch.no_grad():
+        torch.testing.assert_close(cp.eval()._forward(inputs)['segmentation'],
+                                   plain.eval()._forward(inputs)['segmentation'])
