@@ -39,7 +39,7 @@ import json
 from mmengine.config import DictAction
 
 from tgrip.utils.benchmarking import (bench_data, bench_metric, bench_model, bench_teacher,
-                                      format_table, machine)
+                                      bench_train_step, format_table, machine)
 
 
 def parse_args(argv=None):
@@ -107,6 +107,8 @@ def main(argv=None):
                             args.repeats, args.cfg_options, args.device,
                             streaming=not args.no_streaming, compiled=args.compile,
                             modes=args.modes, reference=args.reference_attention)
+        if args.train_step:
+            rows += bench_train_step(args.model, args.cfg_options, args.device)
     if args.metric:
         rows += bench_metric(args.metric, args.windows, args.repeats, args.cfg_options)
     info = machine()

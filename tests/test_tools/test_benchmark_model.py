@@ -35,3 +35,12 @@ def test_model_and_metric_sections(tmp_path, capsys):
     assert 'streaming (per frame, window full)' in table and 'x network' in table
     saved = json.loads(out.read_text())
     assert saved['machine']['torch_threads'] == 1 and len(saved['rows']) == len(rows)
+
+
+def test_train_step_rows_with_and_without_checkpointing(tmp_path):
+    from tgrip.utils.benchmarking import bench_train_step, format_table
+    rows = bench_train_step(DEMO_TGRIP, {'test_dataloader.dataset.data_root': f'{tmp_path}/'},
+                            'cpu')
+    assert [r['with_cp'] for r in rows] == [False, True]
+    assert all(r['latency_ms'] > 0 and r['img_hw'] == (112, 200) for r in rows)
+    assert 'with_cp=True' in format_table(rows)

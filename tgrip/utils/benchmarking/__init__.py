@@ -3,9 +3,9 @@ semantic teacher, the network and the post-processing + metric. Each ``bench_*``
 (dicts) that :func:`format_table` prints; :func:`machine` names where they were taken."""
 from .data import bench_data
 from .metric import bench_metric
-from .model import bench_model
+from .model import bench_model, bench_train_step
 from .report import format_table, machine
 from .teacher import NUSCENES_TRAINVAL, bench_teacher, store_bytes
 
-__all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_metric', 'format_table',
+__all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step', 'bench_metric', 'format_table',
            'machine', 'store_bytes', 'NUSCENES_TRAINVAL']

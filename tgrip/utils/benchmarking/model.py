@@ -6,7 +6,8 @@ import time
 
 from tgrip.utils.config_loading import load_config
 
-__all__ = ['bench_model', 'streaming_step', 'compile_model', 'default_device']
+__all__ = ['bench_model', 'bench_train_step', 'streaming_step', 'compile_model',
+           'default_device']
 
 
 def _model_inputs(cfg, batch_size: int, device):
@@ -243,4 +244,61 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                                  memory=peaks[variant, mode][1],
                                  ratio_to_network=median / full,
                                  times_ms=times[variant, mode]))
+    return rows
+
+
+def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False, True)) -> list:
+    """Time and peak memory of one training step (forward + backward; the loss is a proxy, the
+    mean square of every output, since synthetic inputs carry no targets) with activation
+    checkpointing off and on (``with_cp`` of backbone, BEV encoder and temporal module).
+
+    Both steps start from the same weights and inputs; CPU: growth of the peak RSS during the
+    step; accelerators: ``max_memory_allocated`` above the memory held before it.
+    """
+    import torch
+    from mmengine.registry import init_default_scope
+
+    from tgrip.utils import register_all_modules
+    register_all_modules(init_default_scope=False)
+    dev = torch.device(device) if device else default_device()
+    acc = _accelerator(dev)
+    rows = []
+    state = None
+    for cp in with_cp:
+        options = dict(cfg_options or {})
+        for part in ('backbone', 'bev_encoder', 'temporal'):
+            options[f'model.{part}.with_cp'] = bool(cp)
+        cfg = load_config(config, options)
+        init_default_scope(cfg.get('default_scope', 'tgrip'))
+        torch.manual_seed(0)
+        model, batch, source = _model_inputs(cfg, 1, dev)
+        if state is None:
+            state = copy.deepcopy(model.state_dict())
+        model.load_state_dict(state)
+        model = model.to(dev).train()
+        inputs = model.data_preprocessor(batch, True)['inputs']
+        inputs = {k: v.to(dev) if hasattr(v, 'to') else v for k, v in inputs.items()}
+        if acc is not None:
+            acc.synchronize(dev)
+            acc.empty_cache()
+            acc.reset_peak_memory_stats(dev)
+            base = acc.memory_allocated(dev)
+        else:
+            rss0, kind = _cpu_peak_start()
+        start = time.perf_counter()
+        outputs = model._forward(inputs, with_semantic=model.semantic_head is not None)
+        sum(v.float().square().mean() for v in outputs.values()).backward()
+        if acc is not None:
+            acc.synchronize(dev)
+            peak, memory = (acc.max_memory_allocated(dev) - base) / 2**20, \
+                f'{dev.type} max_memory_allocated'
+        else:
+            peak, memory = _cpu_peak_end(kind) - rss0, f'peak RSS over the start ({kind})'
+        elapsed = 1000.0 * (time.perf_counter() - start)
+        rows.append(dict(section='model', config=osp.basename(config), mode='train_step',
+                         batch_size=1, device=dev.type, with_cp=bool(cp), inputs=source,
+                         img_hw=tuple(inputs['imgs'].shape[-2:]),
+                         bev_size=tuple(model.bev_size), latency_ms=elapsed, peak_mib=peak,
+                         memory=memory))
+        del model, outputs
     return rows
