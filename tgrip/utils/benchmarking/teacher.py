@@ -46,11 +46,12 @@ def bench_teacher(config: str, workers, crops: int, batch_size: int, repeats: in
     name = osp.basename(config)
     setting = f'{teacher_cfg.get("model_name")} / {teacher_cfg.get("pretrained")}, ' \
               f'{teacher.device.type}, batch {batch_size}'
-    cuda = teacher.device.type == 'cuda'
+    from .model import _accelerator
+    acc = _accelerator(teacher.device)
 
     def sync():
-        if cuda:
-            torch.cuda.synchronize(teacher.device)
+        if acc is not None:
+            acc.synchronize(teacher.device)
 
     rows = []
     if teacher.needs_crops:
