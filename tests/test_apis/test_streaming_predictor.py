@@ -13,7 +13,9 @@ from conftest import REPO_ROOT
 from tgrip.apis import StreamingPredictor, init_model, load_model_weights, scene_frame_infos
 
 DEMO_CFG = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
-TOL = 1e-5  # max |logit difference| streaming vs full window
+# max |logit difference| streaming vs full window (the eval forward computes image features
+# frame by frame, so in practice the two agree bit for bit)
+TOL = 1e-5
 
 
 @pytest.fixture(scope='module')
@@ -57,10 +59,7 @@ def test_stream_equals_full_window_over_a_scene(model_and_frames, demo_dataroot)
             assert diff <= TOL, (k, name, diff)
         pred = result.data_sample
         assert torch.equal(pred.pred_instance, ref_sample.pred_instance), k
-        # the argmax may flip only where the two logits tie within float error
-        logits = ref_out['segmentation'][0]
-        decided = (logits[:, 1] - logits[:, 0]).abs() > 2 * TOL
-        assert torch.equal(pred.pred_segmentation[decided], ref_sample.pred_segmentation[decided])
+        assert torch.equal(pred.pred_segmentation, ref_sample.pred_segmentation), k
         assert pred.token == info['token'] and pred.pred_instance.shape[0] == 6
     assert int(pred.pred_instance.max()) > 0  # the comparison is not between empty maps
 

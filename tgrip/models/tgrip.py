@@ -199,6 +199,13 @@ class TGRIP(BaseModel):
         if imgs.dim() != 6:
             raise ValueError(f'TGRIP: imgs must be (B, T_in, N, 3, H, W), got {tuple(imgs.shape)}')
         b, t, n = imgs.shape[:3]
+        if not self.training and t > 1:
+            # at inference one frame at a time (B·N images per call): a frame's features then do
+            # not depend on the batch composition, so the streaming predictor, which computes
+            # each frame once, reproduces this forward bit for bit (training keeps one call:
+            # batch-norm statistics over all B·T·N images)
+            per_frame = [self.extract_img_feats(imgs[:, i:i + 1]) for i in range(t)]
+            return [torch.cat(level, 1) for level in zip(*per_frame)]
         feats = self.neck(self.backbone(imgs.flatten(0, 2)))
         levels = [feats] if isinstance(feats, Tensor) else list(feats)
         return [f.view(b, t, n, *f.shape[1:]) for f in levels]
