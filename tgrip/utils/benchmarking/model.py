@@ -253,7 +253,10 @@ def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False,
     checkpointing off and on (``with_cp`` of backbone, BEV encoder and temporal module).
 
     Both steps start from the same weights and inputs; CPU: growth of the peak RSS during the
-    step; accelerators: ``max_memory_allocated`` above the memory held before it.
+    step; accelerators: ``max_memory_allocated`` above the memory held before it. On the CPU,
+    memory freed by the first step stays in the process (the allocator keeps it), which hides
+    part of the second step's growth: compare CPU figures from one process per setting
+    (``with_cp=(False,)`` and ``with_cp=(True,)``).
     """
     import torch
     from mmengine.registry import init_default_scope
