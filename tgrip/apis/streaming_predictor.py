@@ -6,8 +6,9 @@ present ego pose; the view transform puts *every* input frame into the present f
 (its pillars are moved by ``ego2present``), so it, the temporal module, the heads and the
 post-processing are recomputed at every frame. :class:`StreamingPredictor` therefore caches the
 image features of the last T_in - 1 frames and runs the rest on the window they form with the
-new frame: the result is the full-window forward of the same window, up to float rounding of the
-backbone's batch size (N images instead of T_in·N).
+new frame: the result is the full-window forward of the same window. The predictor sets
+``model.img_feats_per_frame`` so the model's own eval forward also runs the backbone one frame
+(N images) at a time; the two then agree bit for bit, otherwise to float rounding (~1e-5).
 """
 import copy
 import time
@@ -130,6 +131,9 @@ class StreamingPredictor:
         if num_frames < 1:
             raise ValueError(f'StreamingPredictor: num_frames must be >= 1, got {num_frames}')
         self.model = model
+        # the model's own eval forward then also computes image features frame by frame, so
+        # it and this predictor agree bit for bit (not only to float rounding of the batch)
+        model.img_feats_per_frame = True
         self.pipeline = Compose(list(pipeline))
         self.num_frames = int(num_frames)
         self.warmup = warmup

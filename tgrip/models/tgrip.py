@@ -187,6 +187,9 @@ class TGRIP(BaseModel):
         return names
 
     # ------------------------------------------------------------------ forward
+    # eval: run the backbone frame by frame (set by tgrip.apis.StreamingPredictor)
+    img_feats_per_frame = False
+
     def extract_img_feats(self, imgs: Tensor) -> List[Tensor]:
         """Backbone + neck of every image; independent of the poses (streaming keeps them).
 
@@ -199,7 +202,7 @@ class TGRIP(BaseModel):
         if imgs.dim() != 6:
             raise ValueError(f'TGRIP: imgs must be (B, T_in, N, 3, H, W), got {tuple(imgs.shape)}')
         b, t, n = imgs.shape[:3]
-        if not self.training and t > 1:
+        if self.img_feats_per_frame and not self.training and t > 1:
             # at inference one frame at a time (B·N images per call): a frame's features then do
             # not depend on the batch composition, so the streaming predictor, which computes
             # each frame once, reproduces this forward bit for bit (training keeps one call:
