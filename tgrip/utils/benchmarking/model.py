@@ -1,11 +1,13 @@
 """Parameters, forward latency and peak memory of a config's network."""
+import copy
 import os.path as osp
 import statistics
 import time
 
 from tgrip.utils.config_loading import load_config
 
-__all__ = ['bench_model']
+__all__ = ['bench_model', 'bench_train_step', 'streaming_step', 'compile_model',
+           'default_device']
 
 
 def _model_inputs(cfg, batch_size: int, device):
@@ -78,9 +80,73 @@ def _cpu_peak_end(kind: str) -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def _accelerator(dev):
+    """The torch device module of a non-CPU device (``torch.<type>``: synchronize / memory
+    statistics), or None on CPU; written without naming a device type."""
+    import torch
+    return None if dev.type == 'cpu' else getattr(torch, dev.type)
+
+
+def default_device():
+    """The current accelerator if torch has one, else the CPU."""
+    import torch
+    acc = getattr(torch, 'accelerator', None)
+    if acc is not None and acc.is_available():
+        return acc.current_accelerator()
+    return torch.device('cpu')
+
+
+def compile_model(model):
+    """``torch.compile`` the stages of a TGRIP (backbone, neck, BEV encoder, BEV neck, temporal
+    module, head) in place, so the full window and the streaming step both use them."""
+    import torch
+    for name in ('backbone', 'neck', 'bev_encoder', 'bev_neck', 'temporal', 'head'):
+        module = getattr(model, name, None)
+        if module is not None:
+            module.compile()
+    return model
+
+
+def streaming_step(model, inputs):
+    """One steady-state streaming step on a preprocessed window: the image features of the
+    present frame only, the cached ones of the T_in - 1 past frames, then the view transform of
+    all frames, temporal module and heads (:func:`tgrip.apis.forward_from_img_feats`).
+
+    Returns:
+        callable: runs one step and returns the outputs.
+    """
+    import torch
+
+    from tgrip.apis import forward_from_img_feats
+    imgs = inputs['imgs']
+    with torch.no_grad():
+        cached = model.extract_img_feats(imgs[:, :-1]) if imgs.shape[1] > 1 else None
+    img_shape = tuple(imgs.shape[-2:])
+
+    def step():
+        new = model.extract_img_feats(imgs[:, -1:])
+        levels = new if cached is None else [torch.cat([c, n], 1) for c, n in zip(cached, new)]
+        return forward_from_img_feats(model, levels, inputs, img_shape)
+    return step
+
+
 def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
-                cfg_options=None, device=None) -> list:
-    """Parameters, latency and peak memory of the config's model."""
+                cfg_options=None, device=None, streaming: bool = True,
+                compiled: bool = False, modes=None, reference: bool = False) -> list:
+    """Parameters, latency and peak memory of the config's model.
+
+    Timed modes: ``network`` (full-window forward, no semantic head), ``streaming`` (one
+    steady-state frame, see :func:`streaming_step`), ``+semantic`` and ``predict``. The timed
+    passes of all modes are interleaved (one pass of each mode per round), so a change of the
+    machine's load affects all modes alike; peak memory comes from each mode's first warm-up
+    pass, run alone. ``compiled`` adds the same rows with :func:`compile_model` applied;
+    ``modes`` (e.g. ``('network', 'streaming')``) keeps only those timed modes; ``reference``
+    adds the rows of the same model with the per-level reference deformable attention
+    (:func:`tgrip.models.layers.ms_deform_attn.reference_attention`). Every ratio is to the
+    eager ``network`` row of the same precision.
+    """
+    import contextlib
+
     import torch
     from mmengine.registry import init_default_scope
 
@@ -88,7 +154,8 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     register_all_modules(init_default_scope=False)
     cfg = load_config(config, cfg_options)  # + --cfg-options, teacher fields
     init_default_scope(cfg.get('default_scope', 'tgrip'))
-    dev = torch.device(device or ('cuda' if torch.cuda.is_available() else 'cpu'))
+    dev = torch.device(device) if device else default_device()
+    acc = _accelerator(dev)
     name = osp.basename(config)
     rows = []
     torch.manual_seed(0)
@@ -101,13 +168,20 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                      inference=total - semantic - counts.get('loss_weighting', 0) -
                      counts.get('losses', 0), semantic_head=semantic, per_module=counts))
     model = model.to(dev).eval()
-    cuda = dev.type == 'cuda'
 
     def sync():
-        if cuda:
-            torch.cuda.synchronize(dev)
+        if acc is not None:
+            acc.synchronize(dev)
 
-    img_shape = None
+    selected = set(modes or ())
+    from tgrip.models.layers.ms_deform_attn import reference_attention
+    # (name, network, context of its calls); all variants' passes are interleaved
+    variants = [('eager', model, contextlib.nullcontext)]
+    if reference:
+        variants.append(('reference attention', model, reference_attention))
+    if compiled:
+        variants.append(('compiled', compile_model(copy.deepcopy(model)),
+                         contextlib.nullcontext))
     for bs in batch_sizes:
         _, batch, source = _model_inputs(cfg, bs, dev) if bs != 1 else (None, batch, source)
         data = model.data_preprocessor(batch, False)
@@ -117,37 +191,117 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
             if precision == 'bf16':
                 ctx = lambda: torch.autocast(dev.type, dtype=torch.bfloat16)  # noqa: E731
             else:
-                import contextlib
                 ctx = contextlib.nullcontext
-            modes = [('network', lambda: model._forward(inputs, with_semantic=False))]
-            if model.semantic_head is not None:
-                modes.append(('+semantic', lambda: model._forward(inputs, with_semantic=True)))
-            modes.append(('predict', lambda: model.predict(inputs, None)))
-            for mode, fn in modes:
-                if cuda:
-                    torch.cuda.empty_cache()
-                    torch.cuda.reset_peak_memory_stats(dev)
-                    base = torch.cuda.memory_allocated(dev)
-                if not cuda:
-                    rss0, rss_kind = _cpu_peak_start()
-                times = []
-                with torch.no_grad(), ctx():
-                    for i in range(warmup + repeats):
-                        sync()
-                        start = time.perf_counter()
-                        fn()
-                        sync()
-                        if i >= warmup:
-                            times.append(1000.0 * (time.perf_counter() - start))
-                if cuda:
-                    peak = (torch.cuda.max_memory_allocated(dev) - base) / 2**20
-                    mem_kind = 'cuda max_memory_allocated'
-                else:
-                    peak = _cpu_peak_end(rss_kind) - rss0
-                    mem_kind = f'peak RSS over the start ({rss_kind})'
+            runs = []  # (variant, mode, fn, variant context)
+            for variant, net, vctx in variants:
+                modes_v = [('network', lambda net=net: net._forward(inputs, with_semantic=False))]
+                if streaming:
+                    with ctx(), vctx():
+                        modes_v.append(('streaming', streaming_step(net, inputs)))
+                if net.semantic_head is not None:
+                    modes_v.append(('+semantic',
+                                    lambda net=net: net._forward(inputs, with_semantic=True)))
+                modes_v.append(('predict', lambda net=net: net.predict(inputs, None)))
+                if selected:
+                    modes_v = [(m, fn) for m, fn in modes_v if m in selected or m == 'network']
+                runs += [(variant, m, fn, vctx) for m, fn in modes_v]
+            peaks, times = {}, {(v, m): [] for v, m, _, _ in runs}
+            with torch.no_grad(), ctx():
+                for variant, mode, fn, vctx in runs:  # warm-up, alone: peak memory of each
+                    if acc is not None:
+                        acc.empty_cache()
+                        acc.reset_peak_memory_stats(dev)
+                        base = acc.memory_allocated(dev)
+                    else:
+                        rss0, rss_kind = _cpu_peak_start()
+                    with vctx():
+                        for _ in range(max(warmup, 1)):
+                            fn()
+                            sync()
+                    if acc is not None:
+                        peaks[variant, mode] = (
+                            (acc.max_memory_allocated(dev) - base) / 2**20,
+                            f'{dev.type} max_memory_allocated')
+                    else:
+                        peaks[variant, mode] = (_cpu_peak_end(rss_kind) - rss0,
+                                                f'peak RSS over the start ({rss_kind})')
+                for _ in range(repeats):  # timed rounds, every variant and mode interleaved
+                    for variant, mode, fn, vctx in runs:
+                        with vctx():
+                            sync()
+                            start = time.perf_counter()
+                            fn()
+                            sync()
+                        times[variant, mode].append(1000.0 * (time.perf_counter() - start))
+            full = statistics.median(times['eager', 'network'])
+            for variant, mode, _, _ in runs:
+                median = statistics.median(times[variant, mode])
                 rows.append(dict(section='model', config=name, mode=mode, batch_size=bs,
-                                 precision=precision, device=dev.type, inputs=source,
-                                 img_shape=img_shape, latency_ms=statistics.median(times),
-                                 latency_min_ms=min(times), repeats=repeats, warmup=warmup,
-                                 peak_mib=peak, memory=mem_kind))
+                                 precision=precision, variant=variant, device=dev.type,
+                                 inputs=source, img_shape=img_shape, latency_ms=median,
+                                 latency_min_ms=min(times[variant, mode]), repeats=repeats,
+                                 warmup=warmup, peak_mib=peaks[variant, mode][0],
+                                 memory=peaks[variant, mode][1],
+                                 ratio_to_network=median / full,
+                                 times_ms=times[variant, mode]))
+    return rows
+
+
+def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False, True)) -> list:
+    """Time and peak memory of one training step (forward + backward; the loss is a proxy, the
+    mean square of every output, since synthetic inputs carry no targets) with activation
+    checkpointing off and on (``with_cp`` of backbone, BEV encoder and temporal module).
+
+    Both steps start from the same weights and inputs; CPU: growth of the peak RSS during the
+    step; accelerators: ``max_memory_allocated`` above the memory held before it. On the CPU,
+    memory freed by the first step stays in the process (the allocator keeps it), which hides
+    part of the second step's growth: compare CPU figures from one process per setting
+    (``with_cp=(False,)`` and ``with_cp=(True,)``).
+    """
+    import torch
+    from mmengine.registry import init_default_scope
+
+    from tgrip.utils import register_all_modules
+    register_all_modules(init_default_scope=False)
+    dev = torch.device(device) if device else default_device()
+    acc = _accelerator(dev)
+    rows = []
+    state = None
+    for cp in with_cp:
+        options = dict(cfg_options or {})
+        for part in ('backbone', 'bev_encoder', 'temporal'):
+            options[f'model.{part}.with_cp'] = bool(cp)
+        cfg = load_config(config, options)
+        init_default_scope(cfg.get('default_scope', 'tgrip'))
+        torch.manual_seed(0)
+        model, batch, source = _model_inputs(cfg, 1, dev)
+        if state is None:
+            state = copy.deepcopy(model.state_dict())
+        model.load_state_dict(state)
+        model = model.to(dev).train()
+        inputs = model.data_preprocessor(batch, True)['inputs']
+        inputs = {k: v.to(dev) if hasattr(v, 'to') else v for k, v in inputs.items()}
+        if acc is not None:
+            acc.synchronize(dev)
+            acc.empty_cache()
+            acc.reset_peak_memory_stats(dev)
+            base = acc.memory_allocated(dev)
+        else:
+            rss0, kind = _cpu_peak_start()
+        start = time.perf_counter()
+        outputs = model._forward(inputs, with_semantic=model.semantic_head is not None)
+        sum(v.float().square().mean() for v in outputs.values()).backward()
+        if acc is not None:
+            acc.synchronize(dev)
+            peak, memory = (acc.max_memory_allocated(dev) - base) / 2**20, \
+                f'{dev.type} max_memory_allocated'
+        else:
+            peak, memory = _cpu_peak_end(kind) - rss0, f'peak RSS over the start ({kind})'
+        elapsed = 1000.0 * (time.perf_counter() - start)
+        rows.append(dict(section='model', config=osp.basename(config), mode='train_step',
+                         batch_size=1, device=dev.type, with_cp=bool(cp), inputs=source,
+                         img_hw=tuple(inputs['imgs'].shape[-2:]),
+                         bev_size=tuple(model.bev_size), latency_ms=elapsed, peak_mib=peak,
+                         memory=memory))
+        del model, outputs
     return rows
