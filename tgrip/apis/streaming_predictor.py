@@ -23,7 +23,7 @@ from torch import Tensor
 from tgrip.geometry import ego_to_present, future_egomotion
 from tgrip.models.utils import ego_motion_vectors
 # the post-processing entry point (one line, so it can be repointed when it moves)
-from tgrip.evaluation.postprocess import predict_instances
+from tgrip.models.utils import predict_instances
 from tgrip.structures import BEVDataSample
 
 from .stream_result import StreamResult
