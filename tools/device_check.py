@@ -31,7 +31,7 @@ DEFAULT_CFG = osp.join(osp.dirname(osp.dirname(osp.abspath(__file__))), 'configs
 
 def parse_args(argv=None):
     parser = argparse.ArgumentParser(description='Train one iteration and test one window on '
-                                     'a device')
+                                     'a device', allow_abbrev=False)
     parser.add_argument('config', nargs='?', default=DEFAULT_CFG)
     parser.add_argument('--device', default=None, help='default: the current accelerator')
     parser.add_argument('--tol', type=float, default=1e-3,

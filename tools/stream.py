@@ -30,7 +30,8 @@ from tgrip.utils.config_loading import load_config  # noqa: E402
 
 
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description='Stream a scene through a TGRIP model')
+    parser = argparse.ArgumentParser(description='Stream a scene through a TGRIP model',
+                                     allow_abbrev=False)
     parser.add_argument('config')
     parser.add_argument('checkpoint', help='weights-only checkpoint (tools/export.py) or "none"')
     parser.add_argument('--scene', required=True, help='scene name (or token) of the split')
