@@ -1,6 +1,6 @@
 """Checkpoint files that cannot run code, are never half-written, and fit the model they load into.
 
-Loading. A ``.pth`` is a pickle: loaded with ``weights_only=False`` it can call any function (a
+Loading. A ``.pth`` is a pickle: unpickled without restriction it can call any function (a
 crafted file passed to ``tools/test.py``, ``--resume`` or ``load_from`` would run code).
 Everything here loads with ``torch.load(weights_only=True)`` and an explicit allowlist of the
 globals an mmengine 0.10 checkpoint of this project holds besides tensors: numpy arrays, scalars
