@@ -11,9 +11,7 @@
 # Checkpoints: the best by bev/vpq (best_bev_vpq_epoch_N.pth) and the latest; when training
 # ends, StageCheckpointHook writes work_dirs/baseline_long/stage1.pth (the best weights, without
 # loss weights), which the stage-2 configs (tgrip_*_long.py) load.
-_base_ = ['./_base_/datasets/nus_bev_long.py', './_base_/models/tgrip.py',
+_base_ = ['./_base_/datasets/nus_bev.py', './_base_/ranges/long.py', './_base_/models/tgrip.py',
           './_base_/schedules/onecycle_70e.py', './_base_/default_runtime.py']
 
-# the range's grid (targets, model, metric agree) and centre-NMS window
-model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel))
 custom_hooks = [dict(type='StageCheckpointHook', filename='stage1.pth')]

@@ -17,7 +17,7 @@ from mmengine.registry import init_default_scope
 
 from conftest import REPO_ROOT
 from tgrip.registry import MODELS, TRANSFORMS
-from tgrip.utils import resolve_semantic_refs
+from tgrip.utils import resolve_config_refs
 
 CONFIG_DIR = osp.join(REPO_ROOT, 'configs')
 TINY_MODEL = osp.join(CONFIG_DIR, '_base_', 'models', 'tgrip_tiny.py')
@@ -69,7 +69,7 @@ def pipeline_types(pipeline):
 
 def load(path):
     """The config as every tool sees it: read, then the late-bound teacher fields filled."""
-    return resolve_semantic_refs(Config.fromfile(path))
+    return resolve_config_refs(Config.fromfile(path))
 
 
 def is_official(path):

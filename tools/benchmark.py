@@ -33,13 +33,14 @@ Sections (each optional, several may be given):
                       and frames (--windows windows).
 The machine (CPU model, cores, torch) is named in the output, so figures can be quoted.
 """
+import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import json
 
 from mmengine.config import DictAction
 
-from tgrip.utils.benchmarking import (bench_data, bench_metric, bench_model, bench_teacher,
-                                      bench_train_step, format_table, machine)
+from tgrip.utils.benchmarking import (bench_contention, bench_data, bench_metric, bench_model,
+                                      bench_teacher, bench_train_step, format_table, machine)
 
 
 def parse_args(argv=None):
@@ -51,6 +52,9 @@ def parse_args(argv=None):
                         help='parameters, latency and peak memory of the network')
     parser.add_argument('--metric', metavar='CONFIG',
                         help='post-processing + metric time per window (random outputs)')
+    parser.add_argument('--contention', metavar='CONFIG',
+                        help='training-step time on an idle machine and beside one busy '
+                        'process, per OpenMP thread setting (one process per measurement)')
     parser.add_argument('--batch-sizes', type=int, nargs='+', default=[1],
                         help='--model: batch sizes')
     parser.add_argument('--precisions', nargs='+', choices=['fp32', 'bf16'], default=['fp32'],
@@ -84,9 +88,9 @@ def parse_args(argv=None):
     parser.add_argument('--json', default=None, help='write the rows and machine here')
     parser.add_argument('--cfg-options', nargs='+', action=DictAction)
     args = parser.parse_args(argv)
-    if not (args.data or args.teacher or args.model or args.metric):
+    if not (args.data or args.teacher or args.model or args.metric or args.contention):
         parser.error('give at least one section (--data CONFIG, --teacher CONFIG, '
-                     '--model CONFIG, --metric CONFIG)')
+                     '--model CONFIG, --metric CONFIG, --contention CONFIG)')
     return args
 
 
@@ -111,6 +115,9 @@ def main(argv=None):
             rows += bench_train_step(args.model, args.cfg_options, args.device)
     if args.metric:
         rows += bench_metric(args.metric, args.windows, args.repeats, args.cfg_options)
+    if args.contention:  # --repeats = rounds; 3 steps each (a demo-size step takes seconds)
+        rows += bench_contention(args.contention, steps=3, rounds=args.repeats,
+                                 cfg_options=args.cfg_options)
     info = machine()
     print(f'machine: {info}')
     print(format_table(rows))

@@ -16,14 +16,13 @@ data (default ``configs/demo/demo_baseline.py`` on ``data/demo``, made by ``make
 
 DEV defaults to the current accelerator (``torch.accelerator``); exits non-zero on a failure.
 """
+import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os.path as osp
 import sys
 import time
 
 from mmengine.config import DictAction
-
-sys.path.insert(0, osp.dirname(osp.dirname(osp.abspath(__file__))))  # the repository root
 
 DEFAULT_CFG = osp.join(osp.dirname(osp.dirname(osp.abspath(__file__))), 'configs', 'demo',
                        'demo_baseline.py')

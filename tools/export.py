@@ -17,6 +17,7 @@ model's: the semantic head never runs at inference.
 The config comes from ``--config`` or, by default, from the checkpoint's ``meta.cfg`` (written by
 the mmengine Runner).
 """
+import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import copy
 import os
@@ -26,7 +27,7 @@ import torch
 from mmengine.config import Config, DictAction
 
 from tgrip.utils import (load_local_checkpoint, register_all_modules,
-                         resolve_semantic_refs)
+                         resolve_config_refs)
 
 # meta entries worth keeping (provenance); everything else in meta is training state
 KEEP_META = ('dataset_meta', 'experiment_name', 'epoch', 'iter', 'seed', 'time',
@@ -59,7 +60,7 @@ def load_config(args, ckpt: dict) -> Config:
         cfg = Config.fromstring(text, file_format='.py')
     if args.cfg_options is not None:
         cfg.merge_from_dict(args.cfg_options)
-    resolve_semantic_refs(cfg)  # late-bound teacher fields
+    resolve_config_refs(cfg)  # late-bound range and teacher fields
     return cfg
 
 

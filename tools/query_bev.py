@@ -10,18 +10,14 @@ predicted instances. A one-word prompt that names a class of the teacher ("bus")
 own prompt; other text is embedded as given. The checkpoint must have the semantic head (a
 stage-2 training checkpoint, not an exported one).
 """
+import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 import os.path as osp
-import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+from mmengine.config import DictAction
 
-from mmengine.config import DictAction  # noqa: E402
-
-from tgrip.utils.config_loading import load_config  # noqa: E402
+from tgrip.utils.config_loading import load_config
 
 
 def parse_args(argv=None):

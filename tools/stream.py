@@ -15,18 +15,16 @@ image features of the past frames, and writes to ``DIR`` (default
 
 ``CKPT`` is a weights-only file (``tools/export.py``) or ``none`` (random initialisation).
 """
+import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import json
 import os
 import os.path as osp
 import statistics
-import sys
 
 from mmengine.config import DictAction
 
-sys.path.insert(0, osp.dirname(osp.dirname(osp.abspath(__file__))))  # the repository root
-
-from tgrip.utils.config_loading import load_config  # noqa: E402
+from tgrip.utils.config_loading import load_config
 
 
 def parse_args(argv=None):

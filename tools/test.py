@@ -3,22 +3,17 @@
 Same argument set as mmdet3d's ``tools/test.py``. ``--show-dir`` asks the visualisation hook
 (``default_hooks.visualization``) to write pictures of the predictions under the work dir.
 """
+import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 import os.path as osp
-import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+from mmengine.config import Config, DictAction
+from mmengine.registry import RUNNERS
+from mmengine.runner import Runner
 
-from mmengine.config import Config, DictAction  # noqa: E402
-from mmengine.registry import RUNNERS  # noqa: E402
-from mmengine.runner import Runner  # noqa: E402
-
-from tgrip.engine import add_checkpoint_guard  # noqa: E402
-
-from tgrip.utils import (load_config, patch_checkpoint_loading,  # noqa: E402
+from tgrip.engine import add_checkpoint_guard
+from tgrip.utils import (load_config, patch_checkpoint_loading,
                          register_all_modules, setup_cpu_distributed, teardown_distributed)
 
 

@@ -1,25 +1,22 @@
 """Train a model from a config: ``python tools/train.py CONFIG [--work-dir D] [--resume [auto|PATH]]``.
 
-Same argument set as mmdet3d's ``tools/train.py``; works from any directory (the repository root
-is put on ``sys.path`` so ``custom_imports=['projects.X']`` resolves) and on torch >= 2.6.
+Same argument set as mmdet3d's ``tools/train.py``; works from any directory (``tgrip`` is an
+installed package; ``custom_imports=['projects.X']`` is looked up above the config file by
+:func:`tgrip.utils.load_config`) and on torch >= 2.6.
 """
+import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 import os.path as osp
-import sys
 
-REPO_ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
-if REPO_ROOT not in sys.path:
-    sys.path.insert(0, REPO_ROOT)
+from mmengine.config import Config, DictAction
+from mmengine.registry import RUNNERS
+from mmengine.runner import Runner
 
-from mmengine.config import Config, DictAction  # noqa: E402
-from mmengine.registry import RUNNERS  # noqa: E402
-from mmengine.runner import Runner  # noqa: E402
-
-from tgrip.engine import add_checkpoint_guard  # noqa: E402
-from tgrip.utils import (load_config, patch_checkpoint_loading,  # noqa: E402
+from tgrip.engine import add_checkpoint_guard
+from tgrip.utils import (load_config, patch_checkpoint_loading,
                          register_all_modules, setup_cpu_distributed, teardown_distributed)
-from tgrip.utils.checkpoint import find_resumable_checkpoint  # noqa: E402
+from tgrip.utils.checkpoint import find_resumable_checkpoint
 
 
 def parse_args(argv=None):

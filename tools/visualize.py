@@ -11,9 +11,9 @@ the train pipeline has the semantic-GT transform, the test windows get it too an
 target is drawn beside the prediction on the same PCA basis (``--no-target`` turns it off).
 Then one ``DIR/<scene>.gif`` per scene over its drawn windows.
 """
+import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
-import os.path as osp
 import sys
 
 from mmengine.config import DictAction

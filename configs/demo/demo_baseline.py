@@ -18,9 +18,6 @@
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
           '../_base_/schedules/demo_cpu.py']
 
-# the dataset's 80x80 grid (±40 m at 1 m) and centre-NMS window
-model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel))
-
 train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'BEVRigidAug']
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 

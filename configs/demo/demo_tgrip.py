@@ -32,8 +32,7 @@ semantic_cache = dict(root='data/demo/semantic_cache')
 # the cosine loss: see the train pipeline
 # The head is wider and deeper than tgrip_tiny's (64 channels, 2 residual blocks: a 9-cell
 # receptive field sees a whole bus, 11 m) so that the footprint can tell the classes apart.
-model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel),
-             semantic_head=dict(_base_.semantic_head, hidden_channels=64, num_blocks=2,
+model = dict(semantic_head=dict(_base_.semantic_head, hidden_channels=64, num_blocks=2,
                                 loss_semantic=dict(type='SemanticCosineLoss',
                                                    cell_selection='balanced')),
              test_cfg=dict(semantic=True))

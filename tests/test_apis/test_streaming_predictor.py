@@ -11,7 +11,7 @@ from mmengine.config import Config
 
 from conftest import REPO_ROOT
 from tgrip.apis import StreamingPredictor, init_model, load_model_weights, scene_frame_infos
-from tgrip.utils import UnsafeCheckpointError
+from tgrip.utils import UnsafeCheckpointError, resolve_config_refs
 
 DEMO_CFG = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
 # max |logit difference| streaming vs full window (the eval forward computes image features
@@ -21,7 +21,7 @@ TOL = 1e-5
 
 @pytest.fixture(scope='module')
 def model_and_frames(demo_dataroot):
-    cfg = Config.fromfile(DEMO_CFG)
+    cfg = resolve_config_refs(Config.fromfile(DEMO_CFG))
     for split in ('train', 'val', 'test'):
         cfg[f'{split}_dataloader'].dataset.data_root = demo_dataroot + '/'
     torch.manual_seed(0)

@@ -11,12 +11,13 @@ from mmengine.registry import init_default_scope
 
 from conftest import REPO_ROOT
 from tgrip.registry import DATASETS
+from tgrip.utils import resolve_config_refs
 
 DEMO_CFG = osp.join(REPO_ROOT, 'configs', '_base_', 'datasets', 'nus_bev_demo.py')
 
 
 def build(demo_dataroot, split):
-    cfg = Config.fromfile(DEMO_CFG)
+    cfg = resolve_config_refs(Config.fromfile(DEMO_CFG))
     init_default_scope('tgrip')
     loader = cfg.train_dataloader if split == 'train' else cfg.val_dataloader
     loader.dataset.data_root = demo_dataroot

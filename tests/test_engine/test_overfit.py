@@ -20,6 +20,7 @@ import pytest
 from mmengine.config import Config
 
 from conftest import REPO_ROOT
+from tgrip.utils import resolve_config_refs
 
 CONFIG = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
 ITERS = 120
@@ -28,7 +29,7 @@ WINDOW = 0
 
 @pytest.fixture()
 def overfit_cfg(demo_dataroot, tmp_path):
-    cfg = Config.fromfile(CONFIG)
+    cfg = resolve_config_refs(Config.fromfile(CONFIG))
     # one window of the train split, no augmentation, for training and for validation
     # 56 x 100 images (1/4 of the 400 x 225 files): half the time per iteration, same result
     pipeline = cfg.val_dataloader.dataset.pipeline

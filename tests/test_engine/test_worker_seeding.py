@@ -15,12 +15,13 @@ from mmengine.registry import init_default_scope
 from mmengine.runner import Runner
 
 from conftest import REPO_ROOT
+from tgrip.utils import resolve_config_refs
 
 DEMO_DATA = osp.join(REPO_ROOT, 'configs', '_base_', 'datasets', 'nus_bev_demo.py')
 
 
 def loader_cfg(root, worker_init_fn):
-    cfg = copy.deepcopy(Config.fromfile(DEMO_DATA).train_dataloader)
+    cfg = copy.deepcopy(resolve_config_refs(Config.fromfile(DEMO_DATA)).train_dataloader)
     cfg.dataset.type = 'NuScenesBEVDataset'
     cfg.dataset.data_root = root
     assert any(t['type'] == 'BEVRigidAug' for t in cfg.dataset.pipeline)
@@ -49,7 +50,7 @@ def same(a, b):
 def test_worker_streams_differ_per_epoch_and_replay_after_resume(demo_dataroot):
     init_default_scope('tgrip')
     ours = dict(type='tgrip.seed_worker_from_torch')
-    assert Config.fromfile(DEMO_DATA).train_dataloader.worker_init_fn == ours  # the default
+    assert resolve_config_refs(Config.fromfile(DEMO_DATA)).train_dataloader.worker_init_fn == ours  # the default
 
     torch.manual_seed(0)  # what the Runner's randomness.seed does in the main process
     loader = Runner.build_dataloader(loader_cfg(demo_dataroot, ours), seed=0)

@@ -9,7 +9,7 @@ from tests.fixtures.teacher_fixtures import DEMO_TEACHER_CFG, TINY_TEACHER, demo
 from tgrip.registry import METRICS
 from tgrip.teachers import CATEGORY_PROMPTS, SemanticCache
 from tgrip.teachers.prompts import class_names_of_prompts
-from tgrip.utils import resolve_semantic_refs
+from tgrip.utils import resolve_config_refs
 
 
 @pytest.fixture(scope='module')
@@ -117,7 +117,7 @@ def test_the_tools_fill_teacher_and_cache_of_the_metric(cache_root):
     cfg = Config.fromfile(DEMO_TEACHER_CFG)
     cfg.test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric')]
     cfg.semantic_cache.root = cache_root
-    resolve_semantic_refs(cfg)
+    resolve_config_refs(cfg)
     sem = cfg.test_evaluator[1]
     assert sem['cache_root'] == cache_root and sem['teacher']['model_name'] == 'tgrip-tiny-random'
     assert sem['embed_dim'] == 32 and 'teacher' not in cfg.test_evaluator[0]

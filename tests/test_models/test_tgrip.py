@@ -21,6 +21,7 @@ from tgrip.geometry.egomotion import pose_vec_to_mat
 from tgrip.models import BEVDataPreprocessor
 from tgrip.models.utils import ego_motion_vectors, mat_to_pose_vec
 from tgrip.registry import DATASETS, MODELS
+from tgrip.utils import resolve_config_refs
 
 DEMO_CFG = osp.join(REPO_ROOT, 'configs', '_base_', 'datasets', 'nus_bev_demo.py')
 TEACHER_DIM = 16
@@ -49,7 +50,7 @@ def demo_batch(demo_dataroot):
     """Two windows of the demo train split through the real demo pipeline."""
     np.random.seed(0)
     init_default_scope('tgrip')
-    cfg = Config.fromfile(DEMO_CFG)
+    cfg = resolve_config_refs(Config.fromfile(DEMO_CFG))
     cfg.train_dataloader.dataset.data_root = demo_dataroot
     ds = DATASETS.build(cfg.train_dataloader.dataset)
     return cfg.bev_grid, collate([ds[0], ds[1]])
@@ -274,9 +275,9 @@ def test_semantic_embed_dim_flows_from_the_teacher_config(tmp_path):
         f"_base_ = ['{DEMO_CFG}', '{TINY_CFG}']\n"
         "semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-B-16', "
         "pretrained=None, embed_dim=24)\n"
-        "model = dict(bev_grid=_base_.bev_grid, semantic_head=dict(_base_.semantic_head, "
+        "model = dict(semantic_head=dict(_base_.semantic_head, "
         "out_channels=semantic_teacher['embed_dim']))\n")
-    cfg = Config.fromfile(str(config))
+    cfg = resolve_config_refs(Config.fromfile(str(config)))
     model = build(cfg)
     # one grid dict: the dataset's, read by the model
     assert cfg.model.bev_grid == cfg.train_dataloader.dataset.bev_grid == cfg.bev_grid
@@ -300,7 +301,7 @@ def test_paper_config_builds_and_runs_a_cpu_forward():
     one CPU forward well under two minutes on 2 cores. The slowest test of the suite."""
     cfg = Config.fromfile(PAPER_CFG)
     cfg.model.bev_grid = Config.fromfile(
-        osp.join(REPO_ROOT, 'configs', '_base_', 'datasets', 'nus_bev_long.py')).bev_grid
+        osp.join(REPO_ROOT, 'configs', '_base_', 'ranges', 'long.py')).bev_grid
     model = build(cfg).eval()
     counts = model.log_num_params()
     assert 87e6 < counts['total'] < 88e6, counts  # see the report: 152 M minus stage 3 etc.

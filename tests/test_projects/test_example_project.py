@@ -7,7 +7,7 @@ from mmengine.config import Config
 
 from conftest import REPO_ROOT
 from tests.fixtures.tools import load_tool
-from tgrip.utils import resolve_semantic_refs
+from tgrip.utils import resolve_config_refs
 
 PLUGIN_CFG = osp.join(REPO_ROOT, 'projects', 'example_project', 'configs',
                       'tgrip_timm_teacher_long.py')
@@ -15,7 +15,7 @@ PLUGIN_CFG = osp.join(REPO_ROOT, 'projects', 'example_project', 'configs',
 
 def test_plugin_config_builds_and_registers_the_teacher():
     # imports the plugin (custom_imports); the tools' late binding fills head width + transform
-    cfg = resolve_semantic_refs(Config.fromfile(PLUGIN_CFG))
+    cfg = resolve_config_refs(Config.fromfile(PLUGIN_CFG))
     from tgrip.registry import TEACHERS
     from tgrip.teachers import describe_teacher
     assert 'TimmImageTeacher' in TEACHERS.module_dict
@@ -29,7 +29,7 @@ def test_plugin_config_builds_and_registers_the_teacher():
     load = [t for t in cfg.train_dataloader.dataset.pipeline if t['type'] == 'LoadSemanticTargets']
     assert len(load) == 1 and load[0]['teacher'] == teacher_cfg
     # everything else comes from the CLIP-B/16 long config
-    base = resolve_semantic_refs(
+    base = resolve_config_refs(
         Config.fromfile(osp.join(REPO_ROOT, 'configs', 'tgrip_clipb16_long.py')))
     assert base.model.semantic_head.out_channels == 512  # the base's own teacher is untouched
     assert cfg.model.bev_grid == base.model.bev_grid and cfg.load_from == base.load_from

@@ -15,7 +15,7 @@ from tgrip.datasets.transforms import LoadSemanticTargets
 from tgrip.models.losses import SemanticCosineLoss
 from tgrip.registry import DATASETS
 from tgrip.teachers import SemanticCache, SemanticCacheNotFoundError, TeacherMismatchError
-from tgrip.utils import resolve_semantic_refs
+from tgrip.utils import resolve_config_refs
 
 
 @pytest.fixture(scope='module')
@@ -107,7 +107,7 @@ def test_demo_train_pipeline_packs_targets_the_loss_understands(demo_dataroot, c
     loss contract: a prediction equal to the gathered target has zero foreground loss."""
     cfg = Config.fromfile(DEMO_TEACHER_CFG)
     cfg.semantic_cache.root = cache_root  # reaches the transform through the late binding
-    resolve_semantic_refs(cfg)
+    resolve_config_refs(cfg)
     init_default_scope('tgrip')
     ds_cfg = cfg.train_dataloader.dataset
     ds_cfg.data_root = demo_dataroot
@@ -160,7 +160,7 @@ def test_teacher_mismatch_is_a_clear_error_before_training(tmp_path, demo_dataro
     init_default_scope('tgrip')
     cfg = Config.fromfile(DEMO_TEACHER_CFG)
     cfg.merge_from_dict({'semantic_cache.root': cache_root, 'semantic_teacher.init_seed': 1})
-    resolve_semantic_refs(cfg)  # as the tools do after --cfg-options
+    resolve_config_refs(cfg)  # as the tools do after --cfg-options
     cfg = cfg.train_dataloader.dataset
     cfg.data_root = demo_dataroot
     with pytest.raises(TeacherMismatchError):

@@ -25,10 +25,9 @@ def test_model_and_metric_sections(tmp_path, capsys):
     assert all(r['latency_ms'] > 0 and r['inputs'] == 'synthetic' for r in timed)
     assert timed[0]['img_shape'] == (1, 3, 6, 3, 112, 200)
     metric = [r for r in rows if r['section'] == 'metric'][0]
-    from mmengine.config import Config
-
     from tgrip.geometry.bev_grid import bev_grid_size
-    grid = tuple(bev_grid_size(dict(Config.fromfile(DEMO_TGRIP).model.bev_grid)))
+    from tgrip.utils import load_config
+    grid = tuple(bev_grid_size(dict(load_config(DEMO_TGRIP).model.bev_grid)))
     assert metric['grid'] == grid and metric['postprocess_ms_per_window'] > 0
     table = capsys.readouterr().out
     assert '| model |' in table and '| metric |' in table and 'ms/window' in table
@@ -44,3 +43,20 @@ def test_train_step_rows_with_and_without_checkpointing(tmp_path):
     assert [r['with_cp'] for r in rows] == [False, True]
     assert all(r['latency_ms'] > 0 and r['img_hw'] == (112, 200) for r in rows)
     assert 'with_cp=True' in format_table(rows)
+
+
+def test_contention_rows_measure_each_setting_in_its_own_process():
+    """One round, one step: the measured process runs with the setting's environment (1 thread
+    here, idle and beside the spinning process) and the row reports both times."""
+    import pytest
+
+    from tgrip.utils.benchmarking import bench_contention, format_table
+    config = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
+    (row, ) = bench_contention(config, steps=1, warmup=0, rounds=1,
+                               settings=['1 thread, default wait'])
+    assert row['threads_idle'] == row['threads_busy'] == 1
+    assert row['idle_s'] > 0 and row['busy_s'] > 0
+    assert row['busy_over_idle'] == pytest.approx(row['busy_s'] / row['idle_s'])
+    assert '| contention | tgrip_tiny_train.py |' in format_table([row])
+    with pytest.raises(ValueError, match='unknown thread settings'):
+        bench_contention(config, settings=['8 threads'])

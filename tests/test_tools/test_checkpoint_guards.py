@@ -25,11 +25,10 @@ def data_options(root):
 
 
 def grid_options(half, cell):
-    """Another extent with the same number of cells (same tensor shapes) as the tiny config."""
+    """Another extent with the same number of cells (same tensor shapes) as the tiny config:
+    the top-level range, which reaches the datasets and the model."""
     grid = f'({-half},{half},{cell})'
-    opts = [f'model.bev_grid.xbound={grid}', f'model.bev_grid.ybound={grid}']
-    return opts + [f'{loader}.dataset.bev_grid.{axis}={grid}' for loader in LOADERS
-                   for axis in ('xbound', 'ybound')]
+    return [f'bev_grid.xbound={grid}', f'bev_grid.ybound={grid}']
 
 
 def save_model_checkpoint(config, path, options):

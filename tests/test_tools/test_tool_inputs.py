@@ -5,6 +5,8 @@ import glob
 import os
 import os.path as osp
 import pickle
+import subprocess
+import sys
 
 import pytest
 
@@ -38,6 +40,28 @@ def test_every_tool_parser_refuses_abbreviations():
                     'ArgumentParser':
                 kw = {k.arg: k.value for k in node.keywords}
                 assert 'allow_abbrev' in kw and kw['allow_abbrev'].value is False, path
+
+
+def test_every_tool_sets_openmp_waiting_before_torch_loads():
+    """Each tool imports tgrip.openmp_env before any module that can load torch, and the module
+    sets OMP_WAIT_POLICY=PASSIVE unless the environment says otherwise."""
+    stdlib = set(sys.stdlib_module_names)
+    for path in sorted(glob.glob(osp.join(REPO_ROOT, 'tools', '**', '*.py'), recursive=True)):
+        names = []
+        for node in ast.parse(open(path).read()).body:
+            if isinstance(node, ast.Import):
+                names += [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names.append(node.module or '')
+        first = next(n for n in names if n.split('.')[0] not in stdlib)
+        assert first == 'tgrip.openmp_env', f'{path}: first non-stdlib import is {first}'
+    code = 'import os, tgrip.openmp_env, torch; print(os.environ["OMP_WAIT_POLICY"])'
+    env = {k: v for k, v in os.environ.items() if k != 'OMP_WAIT_POLICY'}
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == 'PASSIVE', out.stderr
+    out = subprocess.run([sys.executable, '-c', code], env={**env, 'OMP_WAIT_POLICY': 'ACTIVE'},
+                         capture_output=True, text=True)
+    assert out.stdout.strip() == 'ACTIVE', out.stderr
 
 
 @pytest.mark.parametrize('key,nearest', [

@@ -11,7 +11,7 @@ from PIL import Image
 
 from conftest import REPO_ROOT
 from tests.fixtures.tools import load_tool
-from tgrip.utils import resolve_semantic_refs
+from tgrip.utils import resolve_config_refs
 from tgrip.visualization import (EGO_SIZE, cosine_similarity_map, ego_box_pixels, pca_rgb,
                                  render_instance_future, write_gif)
 
@@ -71,7 +71,7 @@ def random_ckpt(tmp_path_factory):
 
     from tgrip.registry import MODELS
     init_default_scope('tgrip')
-    cfg = resolve_semantic_refs(Config.fromfile(DEMO_TGRIP))
+    cfg = resolve_config_refs(Config.fromfile(DEMO_TGRIP))
     torch.manual_seed(0)
     model = MODELS.build(cfg.model)
     path = tmp_path_factory.mktemp('vis_ckpt') / 'random.pth'
@@ -98,7 +98,7 @@ def test_visualize_tool_writes_pngs_and_gif(demo_dataroot, random_ckpt, tmp_path
     # the 3 px/cell BEV panels) is the wider one and sets the canvas: the bottom row is scaled
     # up to the full width, so neither row leaves the canvas half blank
     from tgrip.geometry.bev_grid import bev_grid_size
-    h, w = bev_grid_size(dict(Config.fromfile(DEMO_TGRIP).model.bev_grid))
+    h, w = bev_grid_size(dict(resolve_config_refs(Config.fromfile(DEMO_TGRIP)).model.bev_grid))
     assert img.shape[1] > 3 * 3 * w + 2 * 4 and img.shape[0] > 2 * 3 * h
     top, bottom = img[16:16 + 3 * h], img[-3 * h:]
     for row in (top, bottom):  # each row's last panel (framed in black) reaches the right edge
@@ -231,7 +231,7 @@ def test_pictures_of_a_trained_stage2_checkpoint(demo_dataroot, tmp_path_factory
     with Image.open(gifs[0]) as gif:
         assert gif.n_frames == 2
     from tgrip.geometry.bev_grid import bev_grid_size
-    h, w = bev_grid_size(dict(Config.fromfile(cfg).model.bev_grid))
+    h, w = bev_grid_size(dict(resolve_config_refs(Config.fromfile(cfg)).model.bev_grid))
     for path in pngs:
         img = np.asarray(Image.open(path).convert('RGB'))
         # bottom row: teacher target | prediction there | PCA | 2 similarity maps (3 px/cell)

@@ -68,12 +68,12 @@ def init_model(config: Union[str, Config], checkpoint: Optional[str] = None,
         nn.Module: the model, with the config as ``model.cfg``.
     """
     from tgrip.registry import MODELS
-    from tgrip.utils import load_config, register_all_modules, resolve_semantic_refs
+    from tgrip.utils import load_config, register_all_modules, resolve_config_refs
     register_all_modules(init_default_scope=False)
     if isinstance(config, str):
         cfg = load_config(config, cfg_options)
     elif isinstance(config, Config):
-        cfg = resolve_semantic_refs(config)
+        cfg = resolve_config_refs(config)
     else:
         raise TypeError(f'init_model: config must be a path or a Config, got {type(config)}')
     init_default_scope(cfg.get('default_scope', 'tgrip'))

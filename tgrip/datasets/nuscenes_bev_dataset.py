@@ -55,6 +55,10 @@ class NuScenesBEVDataset(BaseDataset):
                  output_frames: Sequence[int] = (-1, 0, 1, 2, 3, 4),
                  data_prefix: Optional[dict] = None,
                  **kwargs):
+        if bev_grid is None:
+            raise ValueError(f'{type(self).__name__} ({ann_file}): bev_grid is not set. A config '
+                             'takes it from its range (configs/_base_/ranges/) when read with '
+                             'tgrip.utils.load_config / resolve_config_refs.')
         self.bev_grid = dict(bev_grid)
         self.input_frames = tuple(int(t) for t in input_frames)
         self.output_frames = tuple(int(t) for t in output_frames)

@@ -64,14 +64,15 @@ class TGRIP(BaseModel):
             between the encoder and the temporal module (``BEVResUNet``, the authors' SparseUNet
             stage; ``configs/official/``). None = none (the default model).
         bev_grid (dict): ``dict(xbound=..., ybound=...)``, the dataset's grid (a top-level
-            config sets ``model = dict(bev_grid=_base_.bev_grid)``).
+            config's ``bev_grid``, late-bound by the tools: tgrip/utils/grid_refs.py).
         semantic_head (dict, optional): auxiliary head F_BEV -> (B, D, H, W) with its loss
             (``SemanticHead``). None = the baseline.
         loss_weighting (dict, optional): combines the heads' losses (``UncertaintyWeighting``);
             built with the heads' loss ``names``. None = plain sum (e.g. an inference-only model).
         postprocess (dict, optional): keyword arguments of
             :func:`tgrip.models.utils.predict_instances` (``conf_threshold``,
-            ``nms_kernel``, ...).
+            ``nms_kernel``, ...). ``nms_kernel=None`` (no range gave one) derives the window
+            from the grid's half-extent, ``round(350 / extent)``.
         test_cfg (dict, optional): inference overrides; its ``postprocess`` entries update
             ``postprocess`` (e.g. a conf-threshold sweep from the command line), and
             ``semantic=True`` makes ``predict`` also run the semantic head (``pred_semantic``,
@@ -103,7 +104,8 @@ class TGRIP(BaseModel):
         super().__init__(data_preprocessor=data_preprocessor, init_cfg=init_cfg)
         if bev_grid is None:
             raise ValueError('TGRIP: model.bev_grid is not set. Use the dataset\'s grid, e.g. '
-                             'model = dict(bev_grid=_base_.bev_grid) in the top-level config.')
+                             'a range in _base_ (configs/_base_/ranges/) and read the config with '
+                             'tgrip.utils.load_config / resolve_config_refs.')
         self.bev_grid = _cfg(bev_grid)
         self.bev_size: Tuple[int, int] = tuple(bev_grid_size(self.bev_grid))
         # the grid's one way into the encoder and the temporal module
@@ -139,6 +141,9 @@ class TGRIP(BaseModel):
         self.postprocess_cfg = _cfg(postprocess) or {}
         self.test_cfg = _cfg(test_cfg) or {}
         self.postprocess_cfg.update(self.test_cfg.get('postprocess', {}))
+        if self.postprocess_cfg.get('nms_kernel', 0) is None:
+            self.postprocess_cfg.setdefault('spatial_extent',
+                                            float(max(abs(v) for v in self.bev_grid['xbound'][:2])))
 
     # ------------------------------------------------------------------ forward
     # eval: run the backbone frame by frame (set by tgrip.apis.StreamingPredictor)

@@ -14,6 +14,7 @@ from .image_crops import ImageCrops, encode_shards, plan_shard, text_table
 from .open_clip_image_teacher import OpenCLIPImageTeacher
 from .open_clip_teacher import OpenCLIPTeacher
 from .open_clip_text_teacher import OpenCLIPTextTeacher
+from .prompted_open_clip_teacher import PromptedOpenCLIPTeacher
 from .prompts import BACKGROUND_PROMPT, CATEGORY_PROMPTS, NOUN_PROMPTS
 from .semantic_cache import (SemanticCache, SemanticCacheError, SemanticCacheNotFoundError,
                              TeacherMismatchError)
@@ -23,7 +24,7 @@ from .tiny_clip import TINY_CLIP_CONFIG, TINY_CLIP_NAME, register_tiny_clip
 
 __all__ = [
     'BaseSemanticTeacher', 'OpenCLIPTeacher', 'OpenCLIPImageTeacher', 'OpenCLIPTextTeacher',
-    'FusedTeacher', 'SentenceTextTeacher', 'describe_teacher', 'teacher_slug', 'SemanticCache',
+    'PromptedOpenCLIPTeacher', 'FusedTeacher', 'SentenceTextTeacher', 'describe_teacher', 'teacher_slug', 'SemanticCache',
     'SemanticCacheWriter', 'SemanticCacheError', 'SemanticCacheNotFoundError',
     'TeacherMismatchError', 'plan_sample', 'square_crop', 'box_corners', 'project_boxes',
     'CROP_MODES', 'EXCLUSION_REASONS', 'VEHICLE_CATEGORIES', 'CATEGORY_PROMPTS', 'NOUN_PROMPTS',

@@ -10,7 +10,7 @@ from the config dict alone (no weights, no network), which is what the semantic-
 compares with the cache.
 """
 import re
-from typing import Callable, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 import torch
 from torch import Tensor, nn
@@ -67,6 +67,10 @@ class BaseSemanticTeacher(nn.Module):
     def __init__(self):
         super().__init__()
         self._described: Optional[dict] = None
+        # category -> prompt (text teachers fill it) and prompt -> (D,) embedding, each text
+        # encoded once per teacher
+        self.prompts: Dict[str, str] = {}
+        self._by_prompt: Dict[str, Tensor] = {}
 
     # -- identity ---------------------------------------------------------------------------
     @classmethod
@@ -116,6 +120,22 @@ class BaseSemanticTeacher(nn.Module):
     def encode_texts(self, texts: Sequence[str]) -> Tensor:
         """N strings -> (N, D) float32 unit vectors of the same embedding space."""
         raise NotImplementedError(f'{type(self).__name__} has no text tower')
+
+    def encode_categories(self, categories: Sequence[str]) -> Tensor:
+        """(B, D) float32 unit embeddings of the B categories' prompts (:attr:`prompts`), each
+        prompt encoded once (:meth:`encode_texts`)."""
+        categories = list(categories)
+        missing = sorted({c for c in categories if c not in self.prompts})
+        if missing:
+            raise KeyError(f'{type(self).__name__}: no prompt for categories {missing}; known: '
+                           f'{sorted(self.prompts)} (pass prompts=dict(...))')
+        todo = sorted({self.prompts[c] for c in categories} - set(self._by_prompt))
+        if todo:
+            for prompt, emb in zip(todo, self.encode_texts(todo)):
+                self._by_prompt[prompt] = emb
+        if not categories:
+            return torch.zeros((0, self.embed_dim), device=self.device)
+        return torch.stack([self._by_prompt[self.prompts[c]] for c in categories])
 
     def encode_annotations(self, pixels: Optional[Tensor], categories: Sequence[str]) -> Tensor:
         """The stored embedding of B annotations: (B, D) float32 unit vectors.

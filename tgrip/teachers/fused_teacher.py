@@ -1,18 +1,17 @@
 """The "Visual + Class" cue: an annotation's crop embedding fused with its category prompt's."""
-from typing import Dict, Mapping, Optional, Sequence
+from typing import Optional, Sequence
 
 import torch.nn.functional as F
 from torch import Tensor
 
 from tgrip.registry import TEACHERS
-from .open_clip_teacher import OpenCLIPTeacher
-from .prompts import CATEGORY_PROMPTS, prompts_hash, resolve_prompts
+from .prompted_open_clip_teacher import PromptedOpenCLIPTeacher
 
 __all__ = ['FusedTeacher']
 
 
 @TEACHERS.register_module()
-class FusedTeacher(OpenCLIPTeacher):
+class FusedTeacher(PromptedOpenCLIPTeacher):
     """Visual + class: ``normalize((normalize(v) + normalize(t)) / 2)``.
 
     ``v`` is the open_clip image embedding of the annotation's crop, ``t`` the text embedding of
@@ -23,27 +22,15 @@ class FusedTeacher(OpenCLIPTeacher):
 
     Args:
         prompts (dict, optional): category -> prompt (default
-            :data:`tgrip.teachers.prompts.CATEGORY_PROMPTS`); part of the identity.
+            :data:`tgrip.teachers.prompts.CATEGORY_PROMPTS`); part of the identity
+            (:class:`PromptedOpenCLIPTeacher`).
         Others: see :class:`OpenCLIPTeacher`.
     """
 
     KIND = 'fused'
     needs_crops = True
 
-    def __init__(self, model_name: str, pretrained: Optional[str] = None,
-                 prompts: Optional[Mapping[str, str]] = None, **kwargs):
-        super().__init__(model_name, pretrained, prompts=prompts, **kwargs)
-        self.prompts: Dict[str, str] = resolve_prompts(prompts)
-
-    @classmethod
-    def _identity_extra(cls, prompts=None, **extra) -> str:
-        super()._identity_extra(**extra)
-        return f', fusion=mean-of-unit, prompts={prompts_hash(resolve_prompts(prompts))}'
-
-    @classmethod
-    def _slug_extra(cls, prompts=None, **extra) -> str:
-        resolved = resolve_prompts(prompts)
-        return '' if resolved == CATEGORY_PROMPTS else f'prompts-{prompts_hash(resolved)}'
+    IDENTITY_PREFIX = ', fusion=mean-of-unit'
 
     def encode_annotations(self, pixels: Optional[Tensor], categories: Sequence[str]) -> Tensor:
         if pixels is None:

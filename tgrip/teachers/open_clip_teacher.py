@@ -27,7 +27,7 @@ import os
 import os.path as osp
 import warnings
 from contextlib import contextmanager
-from typing import Dict, Optional, Sequence
+from typing import Optional, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -118,8 +118,7 @@ class OpenCLIPTeacher(BaseSemanticTeacher):
         visual = getattr(self.model, 'visual', None)
         self._dtype = next(visual.parameters()).dtype if visual is not None else torch.float32
         self._tokenizer = None
-        self.prompts: Dict[str, str] = dict(CATEGORY_PROMPTS)  # subclasses may override
-        self._by_prompt: Dict[str, Tensor] = {}
+        self.prompts = dict(CATEGORY_PROMPTS)  # subclasses may override
         self.eval()
 
     # -- identity (no weights needed) -------------------------------------------------------
@@ -290,18 +289,3 @@ class OpenCLIPTeacher(BaseSemanticTeacher):
             return torch.zeros((0, self.embed_dim))
         tokens = self.tokenizer(texts).to(self.device)
         return F.normalize(self.model.encode_text(tokens).float(), dim=-1)
-
-    def encode_categories(self, categories: Sequence[str]) -> Tensor:
-        """(B, D) float32 unit text embeddings of the categories' prompts (each computed once)."""
-        categories = list(categories)
-        missing = sorted({c for c in categories if c not in self.prompts})
-        if missing:
-            raise KeyError(f'{type(self).__name__}: no prompt for categories {missing}; known: '
-                           f'{sorted(self.prompts)} (pass prompts=dict(...))')
-        todo = sorted({self.prompts[c] for c in categories} - set(self._by_prompt))
-        if todo:
-            for prompt, emb in zip(todo, self.encode_texts(todo)):
-                self._by_prompt[prompt] = emb
-        if not categories:
-            return torch.zeros((0, self.embed_dim), device=self.device)
-        return torch.stack([self._by_prompt[self.prompts[c]] for c in categories])

@@ -147,12 +147,10 @@ class SentenceTextTeacher(BaseSemanticTeacher):
             precision = 'fp32'
         self.precision = precision
         self.max_length = int(max_length)
-        self.prompts: Dict[str, str] = resolve_prompts(prompts if prompts is not None
-                                                       else NOUN_PROMPTS)
+        self.prompts = resolve_prompts(prompts if prompts is not None else NOUN_PROMPTS)
         self.tokenizer, self.model = self._load(self._described['spec'], precision, device)
         self.model.eval()
         self.model.requires_grad_(False)
-        self._by_prompt: Dict[str, Tensor] = {}
         self.eval()
 
     # -- identity (no weights read) ---------------------------------------------------------
@@ -222,21 +220,6 @@ class SentenceTextTeacher(BaseSemanticTeacher):
         mask = batch['attention_mask'].unsqueeze(-1).to(hidden.dtype)  # (N, L, 1)
         pooled = (hidden * mask).sum(1) / mask.sum(1).clamp_min(1e-9)
         return F.normalize(pooled, dim=-1)
-
-    def encode_categories(self, categories: Sequence[str]) -> Tensor:
-        """(B, D) float32 unit embeddings of the categories' prompts (each computed once)."""
-        categories = list(categories)
-        missing = sorted({c for c in categories if c not in self.prompts})
-        if missing:
-            raise KeyError(f'SentenceTextTeacher: no prompt for categories {missing}; known: '
-                           f'{sorted(self.prompts)} (pass prompts=dict(...))')
-        todo = sorted({self.prompts[c] for c in categories} - set(self._by_prompt))
-        if todo:
-            for prompt, emb in zip(todo, self.encode_texts(todo)):
-                self._by_prompt[prompt] = emb
-        if not categories:
-            return torch.zeros((0, self.embed_dim), device=self.device)
-        return torch.stack([self._by_prompt[self.prompts[c]] for c in categories])
 
     def encode_annotations(self, pixels: Optional[Tensor], categories: Sequence[str]) -> Tensor:
         return self.encode_categories(categories)

@@ -1,5 +1,5 @@
 """One way for every tool to read a config: file, then ``--cfg-options``, then the late-bound
-teacher fields (:func:`resolve_semantic_refs`), in that order.
+fields (:func:`resolve_config_refs`: the range, then the teacher), in that order.
 
 mmengine merges any ``--cfg-options`` key, known or not, so a typo (``semantic_cahce.root=X``)
 used to add an unused entry and the run went on with the old value. :func:`check_cfg_options`
@@ -14,9 +14,10 @@ from typing import Iterable, Optional
 from mmengine.config import Config
 from mmengine.utils import import_modules_from_strings
 
+from .grid_refs import resolve_grid_refs
 from .semantic_refs import resolve_semantic_refs
 
-__all__ = ['load_config', 'check_cfg_options', 'UnknownConfigKeyError']
+__all__ = ['load_config', 'resolve_config_refs', 'check_cfg_options', 'UnknownConfigKeyError']
 
 
 class UnknownConfigKeyError(KeyError):
@@ -143,12 +144,19 @@ def _import_custom_modules(cfg: Config, path: str) -> None:
     import_modules_from_strings(**custom)
 
 
+def resolve_config_refs(cfg: Config) -> Config:
+    """Fill the late-bound fields of ``cfg`` in place: the range (:func:`resolve_grid_refs`),
+    then the teacher (:func:`resolve_semantic_refs`). Every tool calls it after
+    ``--cfg-options``; call it on a ``Config.fromfile`` before building from it by hand."""
+    return resolve_semantic_refs(resolve_grid_refs(cfg))
+
+
 def load_config(path: str, cfg_options: Optional[dict] = None) -> Config:
     """``Config.fromfile(path)``, ``cfg_options`` checked (:func:`check_cfg_options`) and merged
-    in (when given), teacher fields filled."""
+    in (when given), late-bound fields filled (:func:`resolve_config_refs`)."""
     cfg = Config.fromfile(path, import_custom_modules=False)
     _import_custom_modules(cfg, path)
     if cfg_options:
         check_cfg_options(cfg, cfg_options)
         cfg.merge_from_dict(cfg_options)
-    return resolve_semantic_refs(cfg)
+    return resolve_config_refs(cfg)

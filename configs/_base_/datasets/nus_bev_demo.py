@@ -1,9 +1,9 @@
 # The generated demo dataroot (tools/make_demo_data.py, 800x450 images) at CPU-friendly sizes:
 # 112x200 network images (decoded at 1/4 by libjpeg, then augmented) and an 80x80 BEV grid of
-# 1 m cells over ±40 m.
-_base_ = ['./nus_bev_long.py']
+# 1 m cells over ±40 m (the demo's own range; the centre-NMS window is the long range's).
+_base_ = ['./nus_bev.py', '../ranges/long.py']
 data_root = 'data/demo/'
-bev_grid = dict(xbound=(-40.0, 40.0, 1.0), ybound=(-40.0, 40.0, 1.0))  # nms_kernel: the long's
+bev_grid = dict(xbound=(-40.0, 40.0, 1.0), ybound=(-40.0, 40.0, 1.0))
 image_size = (112, 200)
 
 train_pipeline = [
@@ -23,8 +23,8 @@ test_pipeline = [
 ]
 train_dataloader = dict(
     batch_size=1, num_workers=0, persistent_workers=False,
-    dataset=dict(data_root=data_root, bev_grid=bev_grid, pipeline=train_pipeline))
+    dataset=dict(data_root=data_root, pipeline=train_pipeline))
 val_dataloader = dict(
     batch_size=1, num_workers=0, persistent_workers=False,
-    dataset=dict(data_root=data_root, bev_grid=bev_grid, pipeline=test_pipeline))
+    dataset=dict(data_root=data_root, pipeline=test_pipeline))
 test_dataloader = val_dataloader

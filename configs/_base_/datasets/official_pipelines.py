@@ -1,7 +1,7 @@
 # The authors' image preprocessing, for their released checkpoints (configs/official/): the full
 # 1600x900 file, their affine (at validation: 22 top rows dropped, height stretched ~2 %), PIL's
 # NEAREST filter, intrinsics A @ K (MultiViewImageAug style='authors'). The rest as
-# nus_bev_long.py (the BEV grid comes from the dataset, so one list serves both ranges).
+# nus_bev.py (the BEV grid comes from the dataset, so one list serves both ranges).
 _authors_aug = dict(type='MultiViewImageAug', final_size=(448, 800), resize_scale=(0.495, 0.505),
                     crop_top=(0.0, 0.05), zoom=(0.95, 1.05), rotate=(-2.5, 2.5),
                     interpolation='nearest', style='authors')

@@ -1,9 +1,10 @@
-# TGRIP at the paper's hyperparameters (long range, the authors' model). Baseline: no semantic head.
+# TGRIP at the paper's hyperparameters (the authors' model). Baseline: no semantic head.
 #
-# The BEV grid and the centre-NMS window are the range's (the dataset base). A top-level config
-# combines this file with a dataset base and passes both on (nothing here knows the range):
-#     _base_ = ['./_base_/datasets/nus_bev_long.py', './_base_/models/tgrip.py', ...]
-#     model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel))
+# Nothing here knows the range: `bev_grid=None` and `nms_kernel=None` below are filled from the
+# top-level `bev_grid` / `nms_kernel` of a range file (../ranges/) by every tool (late binding,
+# tgrip/utils/grid_refs.py). A top-level config lists the pieces:
+#     _base_ = ['./_base_/datasets/nus_bev.py', './_base_/ranges/long.py',
+#               './_base_/models/tgrip.py', ...]
 #
 # Stage 2 (TGRIP proper) adds the semantic head (configs/_base_/stage2/): its out_channels (the
 # teacher's width) is left unset and filled from the top-level `semantic_teacher`'s describe()
@@ -16,8 +17,7 @@ semantic_head = dict(type='SemanticHead', in_channels=128, num_frames=3, hidden_
 
 model = dict(
     type='TGRIP',
-    # bev_grid: not set here (the dataset's grid, passed by the top-level config; a None
-    # here would make mmengine refuse to merge the child's dict into it)
+    bev_grid=None,  # late-bound: the range's top-level bev_grid (see the top)
     data_preprocessor=dict(type='BEVDataPreprocessor', mean=[123.675, 116.28, 103.53],
                            std=[58.395, 57.12, 57.375]),
     # EfficientViT-L2, strides 8 and 16 only (the stride-32 stage, 41.4 M, is never built).
@@ -50,5 +50,5 @@ model = dict(
                   offsets=dict(type='OffsetLoss', ignore_index=255))),
     # semantic_head: absent = None, the baseline (see the top of this file)
     loss_weighting=dict(type='UncertaintyWeighting'),
-    postprocess=dict(conf_threshold=0.1),  # + the range's nms_kernel (see the top)
+    postprocess=dict(conf_threshold=0.1, nms_kernel=None),  # nms_kernel: the range's
 )

@@ -1,8 +1,8 @@
 # A tiny TGRIP for CPU tests and the demo: the architecture of ./tgrip.py with small widths and
 # depths (EfficientViT-b0, C = 32, 2 encoder layers on 4 pillar heights, a small temporal
 # transformer, one shared small pyramid). Images of any size work (the demo's are 112x200); the
-# grid and the range's centre-NMS window come from the dataset (nus_bev_demo.py: 80x80 cells of
-# 1 m): model = dict(bev_grid=_base_.bev_grid, postprocess=dict(nms_kernel=_base_.nms_kernel)).
+# grid and the centre-NMS window are late-bound from the range as in ./tgrip.py (the demo's:
+# nus_bev_demo.py, 80x80 cells of 1 m).
 # Sides of the grid must be divisible by temporal.patch_size (4).
 _base_ = ['./tgrip.py']
 

@@ -1,11 +1,13 @@
 """The measurements behind ``tools/benchmark.py``, one module per kind: the data pipeline, the
-semantic teacher, the network and the post-processing + metric. Each ``bench_*`` returns rows
+semantic teacher, the network, the post-processing + metric, and training beside a busy process
+(thread settings). Each ``bench_*`` returns rows
 (dicts) that :func:`format_table` prints; :func:`machine` names where they were taken."""
+from .contention import bench_contention
 from .data import bench_data
 from .metric import bench_metric
 from .model import bench_model, bench_train_step
 from .report import format_table, machine
 from .teacher import NUSCENES_TRAINVAL, bench_teacher, store_bytes
 
-__all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step', 'bench_metric', 'format_table',
-           'machine', 'store_bytes', 'NUSCENES_TRAINVAL']
+__all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step', 'bench_metric',
+           'bench_contention', 'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL']

@@ -70,6 +70,11 @@ def format_table(rows) -> str:
                          f'{r["repeats"]} | post-processing {r["postprocess_ms_per_window"]:.1f} '
                          f'ms/window, metric {r["metric_ms_per_window"]:.1f} ms/window, '
                          f'compute_metrics {r["compute_metrics_ms"]:.1f} ms |')
+        elif r['section'] == 'contention':
+            lines.append(f'| contention | {r["config"]} | training step, {r["setting"]} '
+                         f'({r["threads_idle"]} threads), median of {r["rounds"]} interleaved '
+                         f'rounds of {r["steps"]} steps | idle {r["idle_s"]:.2f} s, beside one '
+                         f'busy process {r["busy_s"]:.2f} s ({r["busy_over_idle"]:.2f}x) |')
         elif r['section'] == 'teacher':
             lines.append(f'| teacher | {r["config"]} | {r["mode"]}: {r["setting"]}, median of '
                          f'{r["repeats"]} | {r["crops_per_s"]:.1f} crops/s |')

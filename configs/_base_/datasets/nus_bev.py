@@ -1,13 +1,10 @@
-# nuScenes temporal BEV windows, long range (±50 m at 0.5 m, 200 x 200 cells).
-# The short-range variant changes `bev_grid` and `nms_kernel` (see nus_bev_short.py); everything
-# that needs the grid (targets, model, metric) reads this one dict. The BEV is 2-D: the heights
-# the encoder samples are its own `pillar_heights`.
+# nuScenes temporal BEV windows, for any range: a config adds one of ../ranges/{long,short}.py
+# to its _base_, whose top-level `bev_grid` fills the `bev_grid=None` of the datasets below
+# (and the model's) when a tool reads the config (tgrip/utils/grid_refs.py). The transforms
+# read the grid from the data items, so the pipelines serve every range. The BEV is 2-D: the
+# heights the encoder samples are its own `pillar_heights`.
 dataset_type = 'NuScenesBEVDataset'
 data_root = 'data/nuscenes/'
-bev_grid = dict(xbound=(-50.0, 50.0, 0.5), ybound=(-50.0, 50.0, 0.5))
-# centre-NMS window (cells) of the post-processing at this range (the authors' value); a
-# top-level config passes it on: model = dict(postprocess=dict(nms_kernel=_base_.nms_kernel))
-nms_kernel = 5
 input_frames = (-2, -1, 0)
 output_frames = (-1, 0, 1, 2, 3, 4)
 # Vehicles as the authors (the 10 nuScenes vehicle.* classes); min_visibility=1 keeps all,
@@ -39,7 +36,7 @@ train_dataloader = dict(
     worker_init_fn=dict(type='tgrip.seed_worker_from_torch'),
     sampler=dict(type='DefaultSampler', shuffle=True),
     dataset=dict(type=dataset_type, data_root=data_root, ann_file='tgrip_infos_train.pkl',
-                 bev_grid=bev_grid, input_frames=input_frames, output_frames=output_frames,
+                 bev_grid=None, input_frames=input_frames, output_frames=output_frames,
                  pipeline=train_pipeline, test_mode=False))
 val_dataloader = dict(
     batch_size=2,
@@ -48,7 +45,7 @@ val_dataloader = dict(
     drop_last=False,
     sampler=dict(type='DefaultSampler', shuffle=False),
     dataset=dict(type=dataset_type, data_root=data_root, ann_file='tgrip_infos_val.pkl',
-                 bev_grid=bev_grid, input_frames=input_frames, output_frames=output_frames,
+                 bev_grid=None, input_frames=input_frames, output_frames=output_frames,
                  pipeline=test_pipeline, test_mode=True))
 test_dataloader = val_dataloader
 

@@ -1,7 +1,8 @@
-# The authors' TGRIP, long range (±50 m at 0.5 m), for their released checkpoints: the stage-2
-# long-range config with the model overrides of ../models/tgrip_official.py. A child adds the
-# teacher (its width is the semantic head's: 512 for CLIP-B/16, 768 for CLIP-L/14).
-_base_ = ['../stage2/tgrip_long.py', '../models/tgrip_official.py',
+# The authors' TGRIP for their released checkpoints, WITHOUT a range: the stage-2 recipe with
+# the model overrides of ../models/tgrip_official.py and their image preprocessing. A child adds
+# the range (../ranges/) and the teacher (its width is the semantic head's: 512 for CLIP-B/16,
+# 768 for CLIP-L/14).
+_base_ = ['../stage2/tgrip.py', '../models/tgrip_official.py',
           '../datasets/official_pipelines.py']
 
 model = _base_.official_model
