@@ -15,7 +15,7 @@ KILLED_CONFIG = osp.join(REPO_ROOT, 'tests', 'fixtures', 'toy_train_interrupted.
 def train(work_dir, *extra, config=CONFIG, expect_ok=True):
     cmd = [sys.executable, osp.join(REPO_ROOT, 'tools', 'train.py'), config,
            '--work-dir', str(work_dir), *extra]
-    # Run from another directory: the tool must put the repo root on sys.path itself.
+    # Run from another directory: the installed package and load_config find everything.
     out = subprocess.run(cmd, cwd=str(work_dir.parent), capture_output=True, text=True,
                          timeout=300)
     log = out.stdout + out.stderr
