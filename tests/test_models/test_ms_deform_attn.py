@@ -263,3 +263,46 @@ def test_fast_path_equals_reference(shapes):
     msda_mod.ms_deform_attn_pytorch(v2, shapes, lo2, wt2).square().sum().backward()
     for a, b in ((v, v2), (lo, lo2), (wt, wt2)):
         torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize('shapes', [[(7, 9)], [(6, 8), (6, 8)], [(6, 8), (3, 4), (6, 8)]])
+def test_gather_path_equals_reference(shapes):
+    """The default path (ms_deform_attn_gather: corner weights x attention, one embedding_bag
+    over a zero-bordered table) equals the per-level grid_sample reference: values in float32
+    and float64, samples far outside / on the border / NaN read zeros, and the gradients of
+    values, locations and weights agree."""
+    gen = torch.Generator().manual_seed(3)
+    bs, num_query, heads, dims, points = 2, 13, 3, 5, 4
+    num_value = sum(h * w for h, w in shapes)
+    value = torch.randn(bs, num_value, heads, dims, generator=gen)
+    loc = torch.rand(bs, num_query, heads, len(shapes), points, 2, generator=gen) * 1.6 - 0.3
+    loc[0, 0, 0, 0, 0] = torch.tensor([-5.0, 7.0])  # far outside
+    loc[0, 1, 0, 0, 0] = torch.tensor([1.0, 0.0])  # the map's corner
+    loc[1, 2, 1, -1, 1] = torch.tensor([0.999, 1.02])  # just outside the last row
+    weights = torch.rand(bs, num_query, heads, len(shapes), points, generator=gen)
+    ref = msda_mod.ms_deform_attn_pytorch(value, shapes, loc, weights)
+    out = ms_deform_attn(value, shapes, loc, weights)
+    assert torch.equal(out, msda_mod.ms_deform_attn_gather(value, shapes, loc, weights))
+    # float32: grid_sample rounds the pixel coordinate ((x + 1) / 2 W - 0.5) differently
+    torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
+    out64 = msda_mod.ms_deform_attn_gather(value.double(), shapes, loc.double(),
+                                           weights.double())
+    ref64 = msda_mod.ms_deform_attn_pytorch(value.double(), shapes, loc.double(),
+                                            weights.double())
+    torch.testing.assert_close(out64, ref64, rtol=1e-12, atol=1e-12)
+    grads = []
+    for fn in (msda_mod.ms_deform_attn_gather, msda_mod.ms_deform_attn_pytorch):
+        inputs = [t.double().requires_grad_() for t in (value, loc, weights)]
+        fn(inputs[0], shapes, inputs[1], inputs[2]).square().sum().backward()
+        grads.append([t.grad for t in inputs])
+    for ours, theirs in zip(*grads):
+        torch.testing.assert_close(ours, theirs, rtol=1e-9, atol=1e-9)
+        assert ours.abs().sum() > 0
+    # a NaN location reads zeros (no index error), the other samples are unchanged
+    nan_loc = loc.clone()
+    nan_loc[0, 3, 0, 0, 0, 0] = float('nan')
+    w_nan = weights.clone()
+    w_nan[0, 3, 0, 0, 0] = 0.0
+    torch.testing.assert_close(msda_mod.ms_deform_attn_gather(value, shapes, nan_loc, weights),
+                               msda_mod.ms_deform_attn_pytorch(value, shapes, loc, w_nan),
+                               rtol=1e-5, atol=1e-5)

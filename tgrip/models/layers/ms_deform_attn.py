@@ -23,7 +23,7 @@ from torch import nn
 from tgrip.registry import MODELS
 
 __all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch', 'ms_deform_attn_fast',
-           'reference_attention', 'MSDeformAttn']
+           'ms_deform_attn_gather', 'reference_attention', 'MSDeformAttn']
 
 SpatialShapes = Union[torch.Tensor, Sequence[Sequence[int]]]
 
@@ -159,9 +159,101 @@ def ms_deform_attn_fast(value: torch.Tensor, spatial_shapes: SpatialShapes,
     return out.permute(0, 3, 1, 2).reshape(bs, num_query, num_heads * head_dims)
 
 
+def ms_deform_attn_gather(value: torch.Tensor, spatial_shapes: SpatialShapes,
+                          sampling_locations: torch.Tensor,
+                          attention_weights: torch.Tensor) -> torch.Tensor:
+    """:func:`ms_deform_attn_pytorch` as one weighted gather (same arguments, same result up to
+    float rounding of the sums; the default path of :func:`ms_deform_attn`).
+
+    Bilinear sampling followed by the attention-weighted sum is, per query and head, a weighted
+    sum of 4 L P value rows (the 4 corners of every sampling point). The corner weights
+    (bilinear x attention) and row indices are computed elementwise on contiguous planes, and
+    ``F.embedding_bag(mode='sum', per_sample_weights=...)`` gathers and sums the rows in one
+    fused pass, with no (D, Q, P) intermediate. Zero padding outside the map: every level is
+    copied into a table with a zero border (1 row / column before, 2 after) and the pixel
+    coordinates are clamped to [-1, W] x [-1, H], so every corner index is valid and corners
+    outside the map read zeros, as ``grid_sample(padding_mode='zeros')``. The values are read
+    in their (B, S, M, D) layout (table row (b S' + s) M + m): no transpose of the values.
+    Non-finite locations (NaN) are clamped like far-outside ones and read zeros.
+
+    Measured on a 2-core Intel Xeon 2.0 GHz, 1 thread: (B, Q, M, D, L, P) = (1, 10000, 4, 32, 2
+    levels of 100 x 100, 8) 0.14 s against 0.55 s for :func:`ms_deform_attn_fast`, and (6, 4000,
+    4, 32, 1 level of 28 x 50, 8) 0.11 s against 0.60 s.
+    """
+    shapes = _shape_list(spatial_shapes)
+    bs, num_value, num_heads, head_dims = value.shape
+    _, num_query, _, num_levels, num_points, _ = sampling_locations.shape
+    if len(shapes) != num_levels:
+        raise ValueError(f'spatial_shapes has {len(shapes)} levels, sampling_locations '
+                         f'{num_levels}')
+    if sum(h * w for h, w in shapes) != num_value:
+        raise ValueError(f'value has {num_value} elements per head, spatial_shapes {shapes} '
+                         f'sum to {sum(h * w for h, w in shapes)}')
+    dtype = torch.promote_types(value.dtype, sampling_locations.dtype)  # see the reference
+    device = value.device
+    m = num_heads
+    # zero-bordered table: level (H, W) -> (H + 3, W + 3), the map at rows / columns 1..H / W
+    tables, starts, total = [], [], 0
+    for (h, w), v in zip(shapes, value.to(dtype).split([h * w for h, w in shapes], 1)):
+        tables.append(F.pad(v.reshape(bs, h, w, m * head_dims), (0, 0, 1, 2, 1, 2)).reshape(
+            bs, (h + 3) * (w + 3), m, head_dims))
+        starts.append(total)
+        total += (h + 3) * (w + 3)
+    table = (torch.cat(tables, 1) if num_levels > 1 else tables[0]).reshape(-1, head_dims)
+    rows = table.shape[0]
+    # row arithmetic in floats is exact below 2**24 (float32) / 2**53 (float64)
+    fdt = dtype if rows < 2 ** 24 else torch.float64
+    idt = torch.int32 if rows < 2 ** 31 else torch.int64
+    if len(set(shapes)) == 1:  # one shape (all levels): scalar constants
+        size_x, size_y = float(shapes[0][1]), float(shapes[0][0])
+        row_step = float((shapes[0][1] + 3) * m)
+    else:  # per level (L, 1), broadcast over the points
+        size_x = torch.tensor([float(w) for _, w in shapes], dtype=dtype, device=device)
+        size_y = torch.tensor([float(h) for h, _ in shapes], dtype=dtype, device=device)
+        size_x, size_y = size_x.view(-1, 1), size_y.view(-1, 1)
+        row_step = torch.tensor([float((w + 3) * m) for _, w in shapes], dtype=fdt,
+                                device=device).view(-1, 1)
+    # row of corner (x0, y0) of (b, m, level l) = (b S' + start_l + (y0 + 1)(W_l + 3) + x0 + 1)
+    # M + m: the constant part per (b, m, l), shape (B, 1, M, L, 1)
+    offset = torch.tensor([float(s + w + 4) for s, (_, w) in zip(starts, shapes)], dtype=fdt,
+                          device=device).view(1, 1, 1, -1, 1)
+    const = ((torch.arange(bs, dtype=fdt, device=device).view(-1, 1, 1, 1, 1) * total + offset)
+             * m + torch.arange(m, dtype=fdt, device=device).view(1, 1, -1, 1, 1))
+
+    def pixel(coord, size):  # normalised -> clamped continuous pixel coordinate, (B, Q, M, L, P)
+        px = (coord * size).sub_(0.5).nan_to_num_(nan=-1.0)
+        if isinstance(size, float):
+            return px.clamp_(-1.0, size)
+        return torch.minimum(px.clamp_(min=-1.0), size)
+
+    loc = sampling_locations.to(dtype)
+    px, py = pixel(loc[..., 0], size_x), pixel(loc[..., 1], size_y)
+    x0, y0 = px.floor(), py.floor()
+    fx, fy = px - x0, py - y0
+    attn = attention_weights.to(dtype)
+    # bags of (b, q, m): 4 corners x L x P taps; weights (B, Q, M, 4, L, P)
+    wts = attn.new_empty(bs, num_query, m, 4, num_levels, num_points)
+    idx = torch.empty(bs, num_query, m, 4, num_levels, num_points, dtype=idt, device=device)
+    lower = attn * fy  # attention x row weight of the y0 + 1 corners
+    upper = attn - lower  # ... of the y0 corners
+    for corner, row in ((0, upper), (2, lower)):
+        right = row * fx
+        wts[:, :, :, corner + 1] = right
+        wts[:, :, :, corner] = row - right
+    first = (y0.to(fdt) * row_step).add_(const).add_(x0.to(fdt), alpha=m)
+    idx[:, :, :, 0] = first
+    idx[:, :, :, 1] = first + m
+    idx[:, :, :, 2] = first.add_(row_step)
+    idx[:, :, :, 3] = first.add_(m)
+    taps = 4 * num_levels * num_points
+    out = F.embedding_bag(idx.view(-1, taps), table, mode='sum',
+                          per_sample_weights=wts.view(-1, taps))
+    return out.view(bs, num_query, m * head_dims)
+
+
 class reference_attention:  # noqa: N801 (used as a context manager, like torch.no_grad)
     """Within this context :func:`ms_deform_attn` runs the per-level reference
-    implementation (:func:`ms_deform_attn_pytorch`) instead of :func:`ms_deform_attn_fast`:
+    implementation (:func:`ms_deform_attn_pytorch`) instead of :func:`ms_deform_attn_gather`:
     for checking the fast path and for bit-for-bit comparisons with older results."""
 
     def __enter__(self):
@@ -181,7 +273,9 @@ def ms_deform_attn(value: torch.Tensor, spatial_shapes: SpatialShapes,
     """Multi-scale deformable attention; see :func:`ms_deform_attn_pytorch` for the shapes.
 
     Uses mmcv's compiled CUDA kernel when full mmcv is importable and ``value`` is a CUDA
-    tensor (``im2col_step`` is only used there); otherwise the pure-PyTorch implementation.
+    tensor (``im2col_step`` is only used there); otherwise the pure-PyTorch weighted gather
+    (:func:`ms_deform_attn_gather`; :func:`ms_deform_attn_pytorch` inside
+    :class:`reference_attention`).
 
     Returns:
         Tensor: (B, Q, M*D).
@@ -200,7 +294,7 @@ def ms_deform_attn(value: torch.Tensor, spatial_shapes: SpatialShapes,
     if _USE_REFERENCE:
         return ms_deform_attn_pytorch(value, spatial_shapes, sampling_locations,
                                       attention_weights)
-    return ms_deform_attn_fast(value, spatial_shapes, sampling_locations, attention_weights)
+    return ms_deform_attn_gather(value, spatial_shapes, sampling_locations, attention_weights)
 
 
 def head_directions(num_heads: int) -> torch.Tensor:
