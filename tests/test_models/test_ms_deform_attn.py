@@ -1,6 +1,7 @@
 """Multi-scale deformable attention: the pure-PyTorch core against a slow hand-written loop
 (bilinear interpolation per sample point), gradients, and the MSDeformAttn / MSDeformAttn3D
 modules."""
+import contextlib
 import importlib
 import math
 
@@ -306,3 +307,42 @@ def test_gather_path_equals_reference(shapes):
     torch.testing.assert_close(msda_mod.ms_deform_attn_gather(value, shapes, nan_loc, weights),
                                msda_mod.ms_deform_attn_pytorch(value, shapes, loc, w_nan),
                                rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize('shapes,ref_levels', [([(6, 8), (6, 8)], False),
+                                               ([(6, 8), (3, 5)], True)])
+def test_modules_gather_path_equal_reference(shapes, ref_levels):
+    """MSDeformAttn / MSDeformAttn3D compute pixel coordinates straight from their offsets on
+    the gather path; outputs and parameter gradients equal the reference (normalised locations
+    -> per-level grid_sample) inside reference_attention(), in float64."""
+    gen = torch.Generator().manual_seed(5)
+    num_value = sum(h * w for h, w in shapes)
+    attn2d = MSDeformAttn(embed_dims=8, num_heads=2, num_levels=len(shapes), num_points=3)
+    attn3d = MSDeformAttn3D(embed_dims=8, num_heads=2, num_levels=len(shapes), num_z_anchors=3,
+                            points_per_anchor=2)
+    for mod in (attn2d, attn3d):
+        mod.double()
+        with torch.no_grad():  # non-trivial offsets / weights (the init has zero weights)
+            for p in mod.parameters():
+                p.add_(0.3 * torch.randn(p.shape, generator=gen, dtype=p.dtype))
+    query = torch.randn(2, 7, 8, generator=gen, dtype=torch.float64)
+    value = torch.randn(2, num_value, 8, generator=gen, dtype=torch.float64)
+    ref2d = torch.rand(2, 7, *((len(shapes),) if ref_levels else ()), 2, generator=gen,
+                       dtype=torch.float64)
+    ref3d = torch.rand(2, 7, 3, 2, generator=gen, dtype=torch.float64) * 1.2 - 0.1
+    mask = torch.rand(2, 7, 3, generator=gen) > 0.3
+    calls = [(attn2d, lambda: attn2d(query, ref2d, value, shapes)),
+             (attn3d, lambda: attn3d(query, ref3d, value, shapes, point_mask=mask))]
+    for mod, call in calls:
+        results = []
+        for ctx in (contextlib.nullcontext, msda_mod.reference_attention):
+            mod.zero_grad()
+            with ctx():
+                out = call()
+            out.square().sum().backward()
+            results.append((out.detach(), [p.grad.clone() for p in mod.parameters()]))
+        (out, grads), (ref_out, ref_grads) = results
+        torch.testing.assert_close(out, ref_out, rtol=1e-10, atol=1e-10)
+        for g, rg in zip(grads, ref_grads):
+            torch.testing.assert_close(g, rg, rtol=1e-8, atol=1e-10)
+        assert grads[0].abs().sum() > 0  # the offsets' weights get a gradient

@@ -23,7 +23,8 @@ from torch import nn
 from tgrip.registry import MODELS
 
 __all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch', 'ms_deform_attn_fast',
-           'ms_deform_attn_gather', 'reference_attention', 'MSDeformAttn']
+           'ms_deform_attn_gather', 'gather_pixels', 'use_gather_path', 'reference_attention',
+           'MSDeformAttn']
 
 SpatialShapes = Union[torch.Tensor, Sequence[Sequence[int]]]
 
@@ -159,6 +160,104 @@ def ms_deform_attn_fast(value: torch.Tensor, spatial_shapes: SpatialShapes,
     return out.permute(0, 3, 1, 2).reshape(bs, num_query, num_heads * head_dims)
 
 
+def _check_shapes(shapes, num_value: int, num_levels: int) -> None:
+    if len(shapes) != num_levels:
+        raise ValueError(f'spatial_shapes has {len(shapes)} levels, sampling_locations '
+                         f'{num_levels}')
+    if sum(h * w for h, w in shapes) != num_value:
+        raise ValueError(f'value has {num_value} elements per head, spatial_shapes {shapes} '
+                         f'sum to {sum(h * w for h, w in shapes)}')
+
+
+def _level_sizes(shapes, dtype, device):
+    """(W, H) per level as Python floats when all levels share one shape, else (L, 1) tensors
+    (broadcast over the points of a (..., L, P) tensor)."""
+    if len(set(shapes)) == 1:
+        return float(shapes[0][1]), float(shapes[0][0])
+    size_x = torch.tensor([float(w) for _, w in shapes], dtype=dtype, device=device)
+    size_y = torch.tensor([float(h) for h, _ in shapes], dtype=dtype, device=device)
+    return size_x.view(-1, 1), size_y.view(-1, 1)
+
+
+def gather_pixels(value: torch.Tensor, shapes: List[Tuple[int, int]], pix_x: torch.Tensor,
+                  pix_y: torch.Tensor, attention_weights: torch.Tensor) -> torch.Tensor:
+    """The core of :func:`ms_deform_attn_gather` on continuous pixel coordinates.
+
+    Args:
+        value (Tensor): (B, S, M, D).
+        shapes (list[tuple[int, int]]): (H_l, W_l) per level.
+        pix_x, pix_y (Tensor): (B, Q, M, L, P) pixel coordinates, pixel centres at integers
+            (``x W_l - 0.5`` of a normalised x); overwritten when they need no gradient.
+        attention_weights (Tensor): (B, Q, M, L, P).
+
+    Returns:
+        Tensor: (B, Q, M*D).
+    """
+    bs, num_value, m, head_dims = value.shape
+    _, num_query, _, num_levels, num_points = pix_x.shape
+    _check_shapes(shapes, num_value, num_levels)
+    dtype = torch.promote_types(value.dtype, pix_x.dtype)
+    device = value.device
+    # zero-bordered table: level (H, W) -> (H + 3, W + 3), the map at rows / columns 1..H / W
+    tables, starts, total = [], [], 0
+    for (h, w), v in zip(shapes, value.to(dtype).split([h * w for h, w in shapes], 1)):
+        tables.append(F.pad(v.reshape(bs, h, w, m * head_dims), (0, 0, 1, 2, 1, 2)).reshape(
+            bs, (h + 3) * (w + 3), m, head_dims))
+        starts.append(total)
+        total += (h + 3) * (w + 3)
+    table = (torch.cat(tables, 1) if num_levels > 1 else tables[0]).reshape(-1, head_dims)
+    rows = table.shape[0]
+    idt = torch.int32 if rows < 2 ** 31 else torch.int64
+    size_x, size_y = _level_sizes(shapes, dtype, device)
+    if isinstance(size_x, float):
+        row_step = (shapes[0][1] + 3) * m
+    else:
+        row_step = torch.tensor([(w + 3) * m for _, w in shapes], dtype=idt,
+                                device=device).view(-1, 1)
+    # row of corner (x0, y0) of (b, m, level l) = (b S' + start_l + (y0 + 1)(W_l + 3) + x0 + 1)
+    # M + m: the constant part per (b, m, l), shape (B, 1, M, L, 1)
+    offset = torch.tensor([s + w + 4 for s, (_, w) in zip(starts, shapes)], dtype=idt,
+                          device=device).view(1, 1, 1, -1, 1)
+    const = ((torch.arange(bs, dtype=idt, device=device).view(-1, 1, 1, 1, 1) * total + offset)
+             * m + torch.arange(m, dtype=idt, device=device).view(1, 1, -1, 1, 1))
+    attn = attention_weights.to(dtype)
+    grad = torch.is_grad_enabled() and (value.requires_grad or pix_x.requires_grad or
+                                        pix_y.requires_grad or attn.requires_grad)
+
+    def clamp(px, size):  # to [-1, size]: every corner lies in the bordered table
+        px = px.to(dtype)
+        px = px.nan_to_num(nan=-1.0) if grad else px.nan_to_num_(nan=-1.0)
+        if isinstance(size, float):
+            return px.clamp(-1.0, size) if grad else px.clamp_(-1.0, size)
+        return torch.minimum(px.clamp(min=-1.0), size)
+
+    px, py = clamp(pix_x, size_x), clamp(pix_y, size_y)
+    x0, y0 = px.floor(), py.floor()
+    fx, fy = px - x0, py - y0
+    # bags of (b, q, m): 4 corners x L x P taps; weights / rows (B, Q, M, 4, L, P)
+    wts = attn.new_empty(bs, num_query, m, 4, num_levels, num_points)
+    idx = torch.empty(bs, num_query, m, 4, num_levels, num_points, dtype=idt, device=device)
+    lower = attn * fy  # attention x row weight of the y0 + 1 corners
+    upper = attn - lower  # ... of the y0 corners
+    for corner, row in ((0, upper), (2, lower)):
+        if grad:  # out= is not differentiable
+            right = row * fx
+            wts[:, :, :, corner + 1] = right
+            wts[:, :, :, corner] = row - right
+        else:  # written in place: no temporaries
+            torch.mul(row, fx, out=wts[:, :, :, corner + 1])
+            torch.sub(row, wts[:, :, :, corner + 1], out=wts[:, :, :, corner])
+    first = y0.to(idt).mul_(row_step).add_(const).add_(x0.to(idt), alpha=m)
+    idx[:, :, :, 0] = first
+    torch.add(first, m, out=idx[:, :, :, 1])
+    torch.add(first, row_step, out=idx[:, :, :, 2])
+    torch.add(idx[:, :, :, 2], m, out=idx[:, :, :, 3])
+    taps = 4 * num_levels * num_points
+    out = F.embedding_bag(idx.view(-1, taps), table, mode='sum',
+                          per_sample_weights=wts.view(-1, taps))
+    return out.view(bs, num_query, m * head_dims)
+
+
 def ms_deform_attn_gather(value: torch.Tensor, spatial_shapes: SpatialShapes,
                           sampling_locations: torch.Tensor,
                           attention_weights: torch.Tensor) -> torch.Tensor:
@@ -175,81 +274,28 @@ def ms_deform_attn_gather(value: torch.Tensor, spatial_shapes: SpatialShapes,
     outside the map read zeros, as ``grid_sample(padding_mode='zeros')``. The values are read
     in their (B, S, M, D) layout (table row (b S' + s) M + m): no transpose of the values.
     Non-finite locations (NaN) are clamped like far-outside ones and read zeros.
+    :class:`MSDeformAttn` calls :func:`gather_pixels` with pixel coordinates computed directly
+    from its offsets (no normalised locations in between).
 
     Measured on a 2-core Intel Xeon 2.0 GHz, 1 thread: (B, Q, M, D, L, P) = (1, 10000, 4, 32, 2
     levels of 100 x 100, 8) 0.14 s against 0.55 s for :func:`ms_deform_attn_fast`, and (6, 4000,
     4, 32, 1 level of 28 x 50, 8) 0.11 s against 0.60 s.
     """
     shapes = _shape_list(spatial_shapes)
-    bs, num_value, num_heads, head_dims = value.shape
-    _, num_query, _, num_levels, num_points, _ = sampling_locations.shape
-    if len(shapes) != num_levels:
-        raise ValueError(f'spatial_shapes has {len(shapes)} levels, sampling_locations '
-                         f'{num_levels}')
-    if sum(h * w for h, w in shapes) != num_value:
-        raise ValueError(f'value has {num_value} elements per head, spatial_shapes {shapes} '
-                         f'sum to {sum(h * w for h, w in shapes)}')
+    _check_shapes(shapes, value.shape[1], sampling_locations.shape[3])
     dtype = torch.promote_types(value.dtype, sampling_locations.dtype)  # see the reference
-    device = value.device
-    m = num_heads
-    # zero-bordered table: level (H, W) -> (H + 3, W + 3), the map at rows / columns 1..H / W
-    tables, starts, total = [], [], 0
-    for (h, w), v in zip(shapes, value.to(dtype).split([h * w for h, w in shapes], 1)):
-        tables.append(F.pad(v.reshape(bs, h, w, m * head_dims), (0, 0, 1, 2, 1, 2)).reshape(
-            bs, (h + 3) * (w + 3), m, head_dims))
-        starts.append(total)
-        total += (h + 3) * (w + 3)
-    table = (torch.cat(tables, 1) if num_levels > 1 else tables[0]).reshape(-1, head_dims)
-    rows = table.shape[0]
-    # row arithmetic in floats is exact below 2**24 (float32) / 2**53 (float64)
-    fdt = dtype if rows < 2 ** 24 else torch.float64
-    idt = torch.int32 if rows < 2 ** 31 else torch.int64
-    if len(set(shapes)) == 1:  # one shape (all levels): scalar constants
-        size_x, size_y = float(shapes[0][1]), float(shapes[0][0])
-        row_step = float((shapes[0][1] + 3) * m)
-    else:  # per level (L, 1), broadcast over the points
-        size_x = torch.tensor([float(w) for _, w in shapes], dtype=dtype, device=device)
-        size_y = torch.tensor([float(h) for h, _ in shapes], dtype=dtype, device=device)
-        size_x, size_y = size_x.view(-1, 1), size_y.view(-1, 1)
-        row_step = torch.tensor([float((w + 3) * m) for _, w in shapes], dtype=fdt,
-                                device=device).view(-1, 1)
-    # row of corner (x0, y0) of (b, m, level l) = (b S' + start_l + (y0 + 1)(W_l + 3) + x0 + 1)
-    # M + m: the constant part per (b, m, l), shape (B, 1, M, L, 1)
-    offset = torch.tensor([float(s + w + 4) for s, (_, w) in zip(starts, shapes)], dtype=fdt,
-                          device=device).view(1, 1, 1, -1, 1)
-    const = ((torch.arange(bs, dtype=fdt, device=device).view(-1, 1, 1, 1, 1) * total + offset)
-             * m + torch.arange(m, dtype=fdt, device=device).view(1, 1, -1, 1, 1))
-
-    def pixel(coord, size):  # normalised -> clamped continuous pixel coordinate, (B, Q, M, L, P)
-        px = (coord * size).sub_(0.5).nan_to_num_(nan=-1.0)
-        if isinstance(size, float):
-            return px.clamp_(-1.0, size)
-        return torch.minimum(px.clamp_(min=-1.0), size)
-
+    size_x, size_y = _level_sizes(shapes, dtype, value.device)
     loc = sampling_locations.to(dtype)
-    px, py = pixel(loc[..., 0], size_x), pixel(loc[..., 1], size_y)
-    x0, y0 = px.floor(), py.floor()
-    fx, fy = px - x0, py - y0
-    attn = attention_weights.to(dtype)
-    # bags of (b, q, m): 4 corners x L x P taps; weights (B, Q, M, 4, L, P)
-    wts = attn.new_empty(bs, num_query, m, 4, num_levels, num_points)
-    idx = torch.empty(bs, num_query, m, 4, num_levels, num_points, dtype=idt, device=device)
-    lower = attn * fy  # attention x row weight of the y0 + 1 corners
-    upper = attn - lower  # ... of the y0 corners
-    for corner, row in ((0, upper), (2, lower)):
-        right = row * fx
-        wts[:, :, :, corner + 1] = right
-        wts[:, :, :, corner] = row - right
-    first = (y0.to(fdt) * row_step).add_(const).add_(x0.to(fdt), alpha=m)
-    idx[:, :, :, 0] = first
-    idx[:, :, :, 1] = first + m
-    idx[:, :, :, 2] = first.add_(row_step)
-    idx[:, :, :, 3] = first.add_(m)
-    taps = 4 * num_levels * num_points
-    out = F.embedding_bag(idx.view(-1, taps), table, mode='sum',
-                          per_sample_weights=wts.view(-1, taps))
-    return out.view(bs, num_query, m * head_dims)
+    return gather_pixels(value, shapes, (loc[..., 0] * size_x).sub_(0.5),
+                         (loc[..., 1] * size_y).sub_(0.5), attention_weights)
 
+
+def use_gather_path(value: torch.Tensor) -> bool:
+    """Whether :func:`ms_deform_attn` takes the weighted-gather path for this value tensor
+    (not inside :class:`reference_attention`, and not where mmcv's compiled kernel runs)."""
+    if _USE_REFERENCE:
+        return False
+    return not (value.is_cuda and _mmcv_function() is not None)
 
 class reference_attention:  # noqa: N801 (used as a context manager, like torch.no_grad)
     """Within this context :func:`ms_deform_attn` runs the per-level reference
@@ -375,6 +421,21 @@ class MSDeformAttn(nn.Module):
         shapes = _shape_list(spatial_shapes)
         return torch.tensor([[w, h] for h, w in shapes], dtype=like.dtype, device=like.device)
 
+    def planar_offsets(self, query: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        """The sampling offsets (in cells) as two planes (B, Q, M, L, P): x and y.
+
+        The same Linear as ``sampling_offsets`` with its output rows reordered (x rows, then y
+        rows), so each plane is contiguous over (M, L, P) and the elementwise work of the
+        gather path runs on unit-stride data instead of interleaved (x, y) pairs.
+        """
+        lin = self.sampling_offsets
+        weight = lin.weight.view(-1, 2, lin.in_features).transpose(0, 1).reshape(
+            -1, lin.in_features)
+        bias = lin.bias.view(-1, 2).t().reshape(-1)
+        out = F.linear(query, weight, bias).view(*query.shape[:-1], 2, self.num_heads,
+                                                 self.num_levels, self.num_points)
+        return out.select(-4, 0), out.select(-4, 1)
+
     def project_value(self, value: torch.Tensor,
                       value_padding_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
         """(B, S, C) -> (B, S, M, C/M) after the optional value projection and masking."""
@@ -403,16 +464,29 @@ class MSDeformAttn(nn.Module):
         bs, num_query, _ = query.shape
         m, lv, p = self.num_heads, self.num_levels, self.num_points
         v = self.project_value(value, value_padding_mask)
-        offsets = self.sampling_offsets(query).view(bs, num_query, m, lv, p, 2)
         weights = self.attention_weights(query).view(bs, num_query, m, lv * p)
         weights = weights.softmax(-1).view(bs, num_query, m, lv, p)
-        if reference_points.dim() == 3:
-            reference_points = reference_points[:, :, None, :].expand(-1, -1, lv, -1)
-        loc_dtype = torch.promote_types(reference_points.dtype, offsets.dtype)
-        offsets = offsets.to(loc_dtype)  # float32 locations even when offsets come out in bf16
-        offsets = offsets / self._normaliser(spatial_shapes, offsets)[None, None, None, :, None]
-        locations = reference_points[:, :, None, :, None, :].to(loc_dtype) + offsets
-        out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
+        if use_gather_path(v):
+            # pixel coordinates straight from the offsets (in cells): ref W - 0.5 + offset
+            shapes = _shape_list(spatial_shapes)
+            off_x, off_y = self.planar_offsets(query)  # (B, Q, M, L, P) each
+            loc_dtype = torch.promote_types(reference_points.dtype, off_x.dtype)
+            size_x, size_y = _level_sizes(shapes, loc_dtype, query.device)
+            ref = reference_points.to(loc_dtype)
+            ref = ref[:, :, None, None, None] if ref.dim() == 3 else ref[:, :, None, :, None]
+            pix_x = off_x.to(loc_dtype) + (ref[..., 0] * size_x - 0.5)
+            pix_y = off_y.to(loc_dtype) + (ref[..., 1] * size_y - 0.5)
+            out = gather_pixels(v, shapes, pix_x, pix_y, weights)
+        else:
+            offsets = self.sampling_offsets(query).view(bs, num_query, m, lv, p, 2)
+            if reference_points.dim() == 3:
+                reference_points = reference_points[:, :, None, :].expand(-1, -1, lv, -1)
+            loc_dtype = torch.promote_types(reference_points.dtype, offsets.dtype)
+            offsets = offsets.to(loc_dtype)  # float32 locations even when offsets are bf16
+            offsets = offsets / self._normaliser(spatial_shapes, offsets)[
+                None, None, None, :, None]
+            locations = reference_points[:, :, None, :, None, :].to(loc_dtype) + offsets
+            out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
         if self.output_proj is not None:
             out = self.output_proj(out)
         return out

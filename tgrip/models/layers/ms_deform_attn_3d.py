@@ -12,7 +12,8 @@ import torch
 
 from tgrip.registry import MODELS
 
-from .ms_deform_attn import MSDeformAttn, SpatialShapes, head_directions, ms_deform_attn
+from .ms_deform_attn import (MSDeformAttn, SpatialShapes, _level_sizes, _shape_list,
+                             gather_pixels, head_directions, ms_deform_attn, use_gather_path)
 
 __all__ = ['MSDeformAttn3D']
 
@@ -81,19 +82,34 @@ class MSDeformAttn3D(MSDeformAttn):
             raise ValueError(f'reference_points has {reference_points.shape[-2]} anchors, '
                              f'expected num_z_anchors={z}')
         v = self.project_value(value, value_padding_mask)
-        offsets = self.sampling_offsets(query).view(bs, num_query, m, lv, z, k, 2)
         logits = self.attention_weights(query).view(bs, num_query, m, lv, z, k)
         if self.mask_invalid_points and point_mask is not None:
             keep = point_mask[:, :, None, None, :, None]
             logits = logits.masked_fill(~keep, torch.finfo(logits.dtype).min)
         weights = logits.view(bs, num_query, m, lv * z * k).softmax(-1)
         weights = weights.view(bs, num_query, m, lv, z * k)
-        loc_dtype = torch.promote_types(reference_points.dtype, offsets.dtype)
-        offsets = offsets.to(loc_dtype)  # float32 locations even when offsets come out in bf16
-        norm = self._normaliser(spatial_shapes, offsets)[None, None, None, :, None, None]
-        ref = reference_points[:, :, None, None, :, None, :].to(loc_dtype)
-        locations = (ref + offsets / norm).view(bs, num_query, m, lv, z * k, 2)
-        out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
+        if use_gather_path(v):
+            # pixel coordinates straight from the offsets (in cells), see MSDeformAttn
+            shapes = _shape_list(spatial_shapes)
+            off_x, off_y = self.planar_offsets(query)  # (B', Q, M, L, Z K)
+            loc_dtype = torch.promote_types(reference_points.dtype, off_x.dtype)
+            size_x, size_y = _level_sizes(shapes, loc_dtype, query.device)
+            if not isinstance(size_x, float):  # (L, 1) -> (L, 1, 1) over (Z, K)
+                size_x, size_y = size_x[..., None], size_y[..., None]
+            ref = reference_points.to(loc_dtype)[:, :, None, None, :, None, :]  # (B',Q,1,1,Z,1,2)
+            shape = (bs, num_query, m, lv, z, k)
+            pix_x = off_x.to(loc_dtype).view(shape) + (ref[..., 0] * size_x - 0.5)
+            pix_y = off_y.to(loc_dtype).view(shape) + (ref[..., 1] * size_y - 0.5)
+            out = gather_pixels(v, shapes, pix_x.view(*shape[:4], z * k),
+                                pix_y.view(*shape[:4], z * k), weights)
+        else:
+            offsets = self.sampling_offsets(query).view(bs, num_query, m, lv, z, k, 2)
+            loc_dtype = torch.promote_types(reference_points.dtype, offsets.dtype)
+            offsets = offsets.to(loc_dtype)  # float32 locations even when offsets are bf16
+            norm = self._normaliser(spatial_shapes, offsets)[None, None, None, :, None, None]
+            ref = reference_points[:, :, None, None, :, None, :].to(loc_dtype)
+            locations = (ref + offsets / norm).view(bs, num_query, m, lv, z * k, 2)
+            out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
         if self.output_proj is not None:
             out = self.output_proj(out)
         return out
