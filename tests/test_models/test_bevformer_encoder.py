@@ -343,3 +343,20 @@ def test_paper_config_sizes():
     assert len(enc.layers) == 6 and per_layer == 391_840
     # cell (99, 99) samples the ego origin (GT convention, not the cell centre)
     np.testing.assert_allclose(enc._pillar_points.view(200, 200, 8, 4)[99, 99, 0, :2], [0, 0])
+
+
+def test_layer_chunked_feed_forward_equals_ffn():
+    """The inference feed-forward (chunks of queries through one hidden buffer) equals the
+    layer's nn.Sequential FFN, also when the query count is not a multiple of the chunk; with
+    autograd on, the Sequential itself runs (gradients flow)."""
+    from tgrip.models.bev_encoders.bevformer_layer import BEVFormerLayer
+    torch.manual_seed(0)
+    layer = BEVFormerLayer(embed_dims=16, num_heads=2, ffn_dims=32).eval()
+    layer.ffn_chunk = 7
+    query = torch.randn(2, 30, 16)
+    with torch.no_grad():
+        chunked = layer.feed_forward(query)
+        torch.testing.assert_close(chunked, layer.ffn(query), rtol=1e-6, atol=1e-6)
+    query.requires_grad_()
+    layer.feed_forward(query).sum().backward()
+    assert query.grad is not None and query.grad.abs().sum() > 0

@@ -11,6 +11,8 @@ from .temporal_self_attention import TemporalSelfAttention  # noqa: F401 (regist
 
 __all__ = ['BEVFormerLayer']
 
+FFN_DTYPES = (torch.float32, torch.float64)
+
 
 @MODELS.register_module()
 class BEVFormerLayer(nn.Module):
@@ -57,6 +59,9 @@ class BEVFormerLayer(nn.Module):
             nn.Linear(embed_dims, ffn_dims), nn.ReLU(inplace=True), nn.Dropout(dropout),
             nn.Linear(ffn_dims, embed_dims), nn.Dropout(dropout))
         self.norms = nn.ModuleList([nn.LayerNorm(embed_dims) for _ in range(3)])
+        # queries per chunk of the inference feed-forward (:meth:`feed_forward`): a 2 MB
+        # hidden block at ffn_dims 1024
+        self.ffn_chunk = 512
 
     def init_weights(self):
         """Re-initialise: the attentions' own init, PyTorch defaults for the FFN and norms."""
@@ -94,5 +99,32 @@ class BEVFormerLayer(nn.Module):
         query = self.cross_attn(query, value, spatial_shapes, reference_points_cam, bev_mask,
                                 query_pos=query_pos)
         query = self.norms[1](query)
-        query = self.norms[2](query + self.ffn(query))
+        query = self.norms[2](query + self.feed_forward(query))
         return query
+
+    def feed_forward(self, query: torch.Tensor) -> torch.Tensor:
+        """``self.ffn(query)``, (B, Q, C) -> (B, Q, C).
+
+        Without autograd and autocast (inference), in chunks of ``ffn_chunk`` queries through
+        one reused hidden buffer: the (Q, ffn_dims) hidden activation (160 MB at 200 x 200
+        cells) is then never allocated, so its pages are not faulted in again at every call,
+        and bias, ReLU and the second matrix product read it from cache. Same arithmetic per
+        row (eval dropout is the identity); the result equals ``self.ffn`` to float rounding.
+        """
+        first, second = self.ffn[0], self.ffn[3]
+        if (torch.is_grad_enabled() or self.training or query.dtype not in FFN_DTYPES
+                or torch.is_autocast_enabled(query.device.type)
+                or first.weight.dtype != query.dtype):
+            return self.ffn(query)
+        flat = query.reshape(-1, query.shape[-1])
+        out = torch.empty_like(flat)
+        chunk = min(self.ffn_chunk, flat.shape[0])
+        hidden = flat.new_empty(chunk, first.out_features)
+        w1, w2 = first.weight.t(), second.weight.t()
+        for start in range(0, flat.shape[0], chunk):
+            rows = flat[start:start + chunk]
+            h = hidden[:rows.shape[0]]
+            torch.addmm(first.bias, rows, w1, out=h)
+            h.relu_()
+            torch.addmm(second.bias, h, w2, out=out[start:start + chunk])
+        return out.view_as(query)
