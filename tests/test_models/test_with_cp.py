@@ -1,5 +1,5 @@
-"""Activation checkpointing (``with_cp``) of the backbone, the BEV encoder and the temporal module
-changes memory, not results: the same outputs and gradients in training mode (dropout
+"""Activation checkpointing (``with_cp``) of the backbone, the BEV encoder, the temporal module
+and the heads' pyramids changes memory, not results: the same outputs and gradients in training mode (dropout
 included, the RNG state is preserved through the recomputation)."""
 import copy
 
@@ -18,7 +18,7 @@ def _run(model, inputs):
                      if p.grad is not None}
 
 
-def test_with_cp_gives_the_same_outputs_and_gradients():
+def test_with_cp_gives_the_same_outputs_and_gradients(monkeypatch):
     init_default_scope('tgrip')
     cfg = tiny_model_cfg()
     torch.manual_seed(0)
@@ -26,17 +26,31 @@ def test_with_cp_gives_the_same_outputs_and_gradients():
     cfg.model.backbone.with_cp = True
     cfg.model.bev_encoder.with_cp = True
     cfg.model.temporal.with_cp = True
+    cfg.model.head.with_cp = True
     cp = MODELS.build(copy.deepcopy(cfg.model))
     cp.load_state_dict(plain.state_dict())
     assert cp.backbone.with_cp and cp.bev_encoder.with_cp and cp.temporal.with_cp
+    pyramids = [m for m in cp.head.modules() if type(m).__name__ == 'PyramidPredictor']
+    assert pyramids and all(p.with_cp for p in pyramids)
     inputs = plain.data_preprocessor(collate([make_window(seed=0)]), True)['inputs']
     plain.train()
     cp.train()
+    from tgrip.models.predictors import pyramid_predictor
+    calls = []
+
+    def counted(module, *args, **kwargs):
+        calls.append(type(module).__name__)
+        return checkpoint_module(module, *args, **kwargs)
+    checkpoint_module = pyramid_predictor.checkpoint_module
+    monkeypatch.setattr(pyramid_predictor, 'checkpoint_module', counted)
     out_a, grad_a = _run(plain, inputs)
+    assert not calls  # the plain model checkpoints nothing
     out_b, grad_b = _run(cp, inputs)
+    assert calls and set(calls) == {'PyramidResBlock'}  # every pyramid block of the cp model
     for name in out_a:
         torch.testing.assert_close(out_b[name], out_a[name], rtol=1e-5, atol=1e-6)
     assert grad_a.keys() == grad_b.keys() and len(grad_a) > 100
+    assert any(name.startswith('head.') for name in grad_a)
     for name in grad_a:
         torch.testing.assert_close(grad_b[name], grad_a[name], rtol=1e-4, atol=1e-6,
                                    msg=lambda m, n=name: f'{n}: {m}')

@@ -38,6 +38,8 @@ class MultiTaskPyramidHead(BaseModule):
         sigmoid_tasks (Sequence[str]): tasks whose output goes through a sigmoid (names not in
             ``tasks`` are ignored). Default ``('centerness',)``.
         norm_cfg (dict), act_cfg (dict): of every task's 3x3 ConvNormAct.
+        with_cp (bool, optional): activation checkpointing of the pyramids' blocks in training
+            (sets ``pyramid.with_cp``; None leaves the pyramid config's own value).
         losses (dict, optional): task name -> loss config (of ``segmentation``, ``flow``,
             ``centerness``, ``offsets``). Entries for tasks not in ``tasks`` are dropped (one
             dict serves heads with and without offsets); every task must have one (no untrained
@@ -52,12 +54,16 @@ class MultiTaskPyramidHead(BaseModule):
                  norm_cfg: dict = dict(type='IN'),
                  act_cfg: dict = dict(type='ReLU'),
                  losses: Optional[Dict[str, dict]] = None,
+                 with_cp: Optional[bool] = None,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
         if not tasks:
             raise ValueError('MultiTaskPyramidHead: no tasks given')
         self.tasks = dict(tasks)
         self.shared_pyramid = shared_pyramid
+        pyramid = copy.deepcopy(dict(pyramid))
+        if with_cp is not None:  # the head's switch sets every pyramid's
+            pyramid['with_cp'] = bool(with_cp)
         self.pyramid = MODELS.build(copy.deepcopy(pyramid)) if shared_pyramid else None
         feat_channels = self.pyramid.out_channels if shared_pyramid else 0
         self.task_heads = nn.ModuleDict({

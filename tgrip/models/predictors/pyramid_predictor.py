@@ -27,6 +27,8 @@ from mmengine.model import BaseModule
 from torch import Tensor, nn
 
 from tgrip.registry import MODELS
+
+from ..utils.checkpointing import checkpoint_module, use_checkpoint
 from .pyramid_res_block import PyramidResBlock
 
 __all__ = ['PyramidPredictor']
@@ -57,6 +59,8 @@ class PyramidPredictor(BaseModule):
         num_blocks (int): blocks per encoder / decoder stage. Default 3.
         num_predictor_blocks (int): blocks per level of the predictor. Default 5.
         norm_cfg (dict), act_cfg (dict): of every block (BN, LeakyReLU).
+        with_cp (bool): activation checkpointing of every block in training (recomputed in the
+            backward pass; same results, batch-norm statistics updated once). Default False.
         skip_resize (str): how a decoder output is fitted to the next level: ``'crop'`` (default,
             see the module docstring) or ``'bilinear'`` (bilinear resize, align_corners=True, the
             authors' STconv).
@@ -75,8 +79,10 @@ class PyramidPredictor(BaseModule):
                  act_cfg: dict = dict(type='LeakyReLU', negative_slope=0.01),
                  skip_resize: str = 'crop',
                  down_shortcut: str = 'maxpool3',
+                 with_cp: bool = False,
                  init_cfg: Optional[dict] = None) -> None:
         super().__init__(init_cfg=init_cfg)
+        self.with_cp = bool(with_cp)
         if skip_resize not in ('crop', 'bilinear'):
             raise ValueError("PyramidPredictor: skip_resize must be 'crop' or 'bilinear', got "
                              f'{skip_resize!r}')
@@ -119,6 +125,14 @@ class PyramidPredictor(BaseModule):
                 *[block(c * t_out, c * t_out) for _ in range(num_blocks - 1)]))
             prev = c
 
+    def _run(self, stage: nn.Sequential, x: Tensor) -> Tensor:
+        """A stage's blocks, each checkpointed with ``with_cp`` in training."""
+        if not use_checkpoint(self, self.with_cp):
+            return stage(x)
+        for block in stage:
+            x = checkpoint_module(block, x)
+        return x
+
     def _fit(self, x: Tensor, size: Sequence[int]) -> Tensor:
         if self.skip_resize == 'crop' or tuple(x.shape[-2:]) == tuple(size):
             return _match_size(x, size)
@@ -138,10 +152,10 @@ class PyramidPredictor(BaseModule):
         feat = x.reshape(b, t * c, h, w)
         levels = []
         for stage, predict in zip(self.encoder, self.predictor):
-            feat = stage(feat)
-            levels.append(predict(feat))
+            feat = self._run(stage, feat)
+            levels.append(self._run(predict, feat))
         out = levels[-1]
         for stage, level in zip(self.decoder, reversed(levels)):
-            out = stage(torch.cat((self._fit(out, level.shape[-2:]), level), dim=1))
+            out = self._run(stage, torch.cat((self._fit(out, level.shape[-2:]), level), dim=1))
         out = self._fit(out, (h, w))
         return out.view(b, self.out_frames, self.out_channels, h, w)

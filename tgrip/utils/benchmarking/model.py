@@ -250,7 +250,8 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
 def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False, True)) -> list:
     """Time and peak memory of one training step (forward + backward; the loss is a proxy, the
     mean square of every output, since synthetic inputs carry no targets) with activation
-    checkpointing off and on (``with_cp`` of backbone, BEV encoder and temporal module).
+    checkpointing off and on (``with_cp`` of backbone, BEV encoder, temporal module and the
+    heads' pyramids).
 
     Both steps start from the same weights and inputs; CPU: growth of the peak RSS during the
     step; accelerators: ``max_memory_allocated`` above the memory held before it. On the CPU,
@@ -269,7 +270,7 @@ def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False,
     state = None
     for cp in with_cp:
         options = dict(cfg_options or {})
-        for part in ('backbone', 'bev_encoder', 'temporal'):
+        for part in ('backbone', 'bev_encoder', 'temporal', 'head'):
             options[f'model.{part}.with_cp'] = bool(cp)
         cfg = load_config(config, options)
         init_default_scope(cfg.get('default_scope', 'tgrip'))
