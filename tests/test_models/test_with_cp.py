@@ -1,6 +1,6 @@
-"""Activation checkpointing (``with_cp``) of the backbone, the BEV encoder, the temporal module
-and the heads' pyramids changes memory, not results: the same outputs and gradients in training mode (dropout
-included, the RNG state is preserved through the recomputation)."""
+"""Activation checkpointing (``with_cp``) of the backbone, the BEV encoder, the temporal
+module and the heads' pyramids changes memory, not results: the same outputs and gradients in
+training mode (dropout included, the RNG state is preserved through the recomputation)."""
 import copy
 
 import torch

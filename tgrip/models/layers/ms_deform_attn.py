@@ -1,6 +1,9 @@
 """Multi-scale deformable attention (MSDA): the core sampling function and the module.
 
-Hand-written in pure PyTorch on top of ``F.grid_sample``. No installable library ships a
+Hand-written in pure PyTorch: the default CPU path is one weighted gather
+(:func:`ms_deform_attn_gather`, ``F.embedding_bag``); :func:`ms_deform_attn_pytorch` (per-level
+``F.grid_sample``, the reference) and :func:`ms_deform_attn_fast` (grouped ``grid_sample``) are
+kept for checks and comparisons. No installable library ships a
 deformable attention that runs on CPU without compiled extensions: mmcv's own "PyTorch fallback"
 lives in ``mmcv.ops.multi_scale_deform_attn``, whose import loads the compiled ``mmcv._ext`` and
 therefore fails under mmcv-lite (our dependency). When full mmcv *is* installed and the tensors are
@@ -103,7 +106,8 @@ def ms_deform_attn_fast(value: torch.Tensor, spatial_shapes: SpatialShapes,
                         sampling_locations: torch.Tensor,
                         attention_weights: torch.Tensor) -> torch.Tensor:
     """:func:`ms_deform_attn_pytorch` with fewer, cheaper passes over memory (same arguments,
-    same result up to float rounding of the weighted sum).
+    same result up to float rounding of the weighted sum); the grid_sample formulation, 4-5x
+    slower than :func:`ms_deform_attn_gather` on CPU and no longer the default.
 
     - One ``grid_sample`` per distinct level shape: levels of one shape (the temporal
       self-attention's previous and current BEV) and all heads share the batch dimension.
