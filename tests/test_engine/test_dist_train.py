@@ -17,9 +17,8 @@ import socket
 import subprocess
 import sys
 
-import torch
-
 from conftest import REPO_ROOT
+from tgrip.utils import safe_torch_load
 
 CONFIG = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
 KEYS = ('bev/iou', 'bev/vpq', 'bev/sq', 'bev/rq', 'bev/iou_t0', 'bev/iou_t1', 'bev/iou_t2',
@@ -65,7 +64,7 @@ def test_two_process_gloo_training_metric_equals_single_process(demo_dataroot, t
     assert "backend='gloo'" in log  # the config the Runner printed
     ddp = last_val_metrics(str(work))
     assert ddp['bev/num_windows'] == 2  # both ranks' windows, each once
-    ckpt = torch.load(work / 'epoch_2.pth', map_location='cpu', weights_only=False)
+    ckpt = safe_torch_load(work / 'epoch_2.pth', map_location='cpu')
     assert ckpt['meta']['iter'] == 2  # 2 windows / 2 ranks = 1 iteration per epoch
     assert len(ckpt['rng_states']) == 2  # one per rank
 

@@ -13,6 +13,7 @@ from conftest import REPO_ROOT
 from tests.fixtures.bev_batch import (TINY_CFG, add_semantic_targets, collate, make_window,
                                       tiny_model_cfg)
 from tgrip.registry import MODELS
+from tgrip.utils import safe_torch_load
 
 EXPORT = osp.join(REPO_ROOT, 'tools', 'export.py')
 TEACHER_DIM = 16
@@ -62,7 +63,7 @@ def test_export_drops_training_parts_and_predicts_identically(trained, with_conf
     code, log = run_export(*args)
     assert code == 0, log[-4000:]
 
-    exported = torch.load(str(out), map_location='cpu', weights_only=False)
+    exported = safe_torch_load(str(out), map_location='cpu')
     assert set(exported) == {'meta', 'state_dict'}  # no optimizer / schedulers / message hub
     keys = list(exported['state_dict'])
     assert not [k for k in keys if k.startswith(('semantic_head.', 'loss_weighting.', 'losses.'))]
@@ -93,7 +94,7 @@ def test_export_drops_training_parts_and_predicts_identically(trained, with_conf
 def test_export_errors_are_clear(trained, tmp_path):
     _, _, ckpt, _ = trained
     bare = tmp_path / 'no_meta.pth'
-    torch.save(dict(state_dict=torch.load(str(ckpt), weights_only=False)['state_dict']),
+    torch.save(dict(state_dict=safe_torch_load(str(ckpt))['state_dict']),
                str(bare))
     code, log = run_export(bare, '--out', tmp_path / 'x.pth')
     assert code != 0 and 'pass the training config with --config' in log

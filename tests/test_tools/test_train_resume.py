@@ -7,6 +7,7 @@ import sys
 import torch
 
 from conftest import REPO_ROOT
+from tgrip.utils import safe_torch_load
 
 CONFIG = osp.join(REPO_ROOT, 'tests', 'fixtures', 'toy_train.py')
 KILLED_CONFIG = osp.join(REPO_ROOT, 'tests', 'fixtures', 'toy_train_interrupted.py')
@@ -24,7 +25,7 @@ def train(work_dir, *extra, config=CONFIG, expect_ok=True):
 
 
 def weights(path):
-    return torch.load(path, map_location='cpu', weights_only=False)['state_dict']
+    return safe_torch_load(path, map_location='cpu')['state_dict']
 
 
 def test_train_then_resume_equals_uninterrupted(tmp_path):

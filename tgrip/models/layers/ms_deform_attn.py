@@ -74,12 +74,7 @@ def ms_deform_attn_pytorch(value: torch.Tensor, spatial_shapes: SpatialShapes,
     shapes = _shape_list(spatial_shapes)
     bs, num_value, num_heads, head_dims = value.shape
     _, num_query, _, num_levels, num_points, _ = sampling_locations.shape
-    if len(shapes) != num_levels:
-        raise ValueError(f'spatial_shapes has {len(shapes)} levels, sampling_locations '
-                         f'{num_levels}')
-    if sum(h * w for h, w in shapes) != num_value:
-        raise ValueError(f'value has {num_value} elements per head, spatial_shapes {shapes} '
-                         f'sum to {sum(h * w for h, w in shapes)}')
+    _check_shapes(shapes, num_value, num_levels)
     # Compute in the wider of the value / location dtypes: under bf16 autocast the values may be
     # bf16 while the locations stay float32, and rounding locations to bf16 would move samples
     # by up to ~1/256 of the map.
@@ -124,12 +119,7 @@ def ms_deform_attn_fast(value: torch.Tensor, spatial_shapes: SpatialShapes,
     shapes = _shape_list(spatial_shapes)
     bs, num_value, num_heads, head_dims = value.shape
     _, num_query, _, num_levels, num_points, _ = sampling_locations.shape
-    if len(shapes) != num_levels:
-        raise ValueError(f'spatial_shapes has {len(shapes)} levels, sampling_locations '
-                         f'{num_levels}')
-    if sum(h * w for h, w in shapes) != num_value:
-        raise ValueError(f'value has {num_value} elements per head, spatial_shapes {shapes} '
-                         f'sum to {sum(h * w for h, w in shapes)}')
+    _check_shapes(shapes, num_value, num_levels)
     dtype = torch.promote_types(value.dtype, sampling_locations.dtype)  # see the reference
     values = value.to(dtype).split([h * w for h, w in shapes], dim=1)
     groups = {}
@@ -300,6 +290,7 @@ def use_gather_path(value: torch.Tensor) -> bool:
     if _USE_REFERENCE:
         return False
     return not (value.is_cuda and _mmcv_function() is not None)
+
 
 class reference_attention:  # noqa: N801 (used as a context manager, like torch.no_grad)
     """Within this context :func:`ms_deform_attn` runs the per-level reference
