@@ -6,9 +6,10 @@ parallel region. By default a thread that reaches the barrier first spins for a 
 sleeps; when another job keeps a core busy, the spinning threads take CPU time from the one our
 barrier waits for, and each of the thousands of small regions of a training step pays for it.
 ``OMP_WAIT_POLICY=PASSIVE`` makes waiting threads sleep at once. Measured with
-``tools/benchmark.py --contention`` (numbers in the README): with one other busy job on the
-2 cores, a demo-size training step with 2 threads took 5.8x as long with the default policy as
-with PASSIVE, and on an idle machine PASSIVE costs little. A value set in the environment is kept.
+``tools/benchmark.py --contention`` (2-core Intel Xeon 2.0 GHz, numbers in the README): beside
+one other busy job, a demo-size training step with 2 threads took 4.5x its idle time with the
+default policy and 1.4x with PASSIVE, which costs 15 % on an idle machine. A value set in the
+environment is kept.
 """
 import os
 

@@ -24,7 +24,8 @@ from .tiny_clip import TINY_CLIP_CONFIG, TINY_CLIP_NAME, register_tiny_clip
 
 __all__ = [
     'BaseSemanticTeacher', 'OpenCLIPTeacher', 'OpenCLIPImageTeacher', 'OpenCLIPTextTeacher',
-    'PromptedOpenCLIPTeacher', 'FusedTeacher', 'SentenceTextTeacher', 'describe_teacher', 'teacher_slug', 'SemanticCache',
+    'PromptedOpenCLIPTeacher', 'FusedTeacher', 'SentenceTextTeacher', 'describe_teacher',
+    'teacher_slug', 'SemanticCache',
     'SemanticCacheWriter', 'SemanticCacheError', 'SemanticCacheNotFoundError',
     'TeacherMismatchError', 'plan_sample', 'square_crop', 'box_corners', 'project_boxes',
     'CROP_MODES', 'EXCLUSION_REASONS', 'VEHICLE_CATEGORIES', 'CATEGORY_PROMPTS', 'NOUN_PROMPTS',

@@ -27,7 +27,6 @@ class OpenCLIPTextTeacher(PromptedOpenCLIPTeacher):
     KIND = 'text'
     needs_crops = False
 
-
     @property
     def preprocess(self):
         return None
