@@ -131,6 +131,14 @@ def test_config_is_consistent_and_builds(path):
         assert [m.type for m in test_metrics[1:]] == ['BEVSemanticMetric']
         assert cfg.model.test_cfg.semantic and cfg.model.semantic_head is not None
         assert 'LoadSemanticTargets' in pipeline_types(cfg.test_dataloader.dataset.pipeline)
+        (sem, ) = test_metrics[1:]
+        assert -1.0 <= sem.threshold <= 1.0  # resolved (the teacher's semantic_iou_threshold)
+        assert sem.teacher == cfg.semantic_teacher and sem.cache_root == cfg.semantic_cache.root
+        if f'{osp.sep}demo{osp.sep}' not in path:  # paper configs: no head cost in validation
+            assert cfg.model.test_cfg.semantic == 'auto'
+            assert sem.threshold == cfg.semantic_iou_threshold
+    elif is_stage2(cfg) and not is_official(path):
+        raise AssertionError('a stage-2 paper config reports the semantic metric in test')
     ckpt = cfg.default_hooks.checkpoint
     assert ckpt.save_best == 'bev/vpq' and ckpt.rule == 'greater'
 

@@ -39,8 +39,9 @@ import json
 
 from mmengine.config import DictAction
 
-from tgrip.utils.benchmarking import (bench_contention, bench_data, bench_metric, bench_model,
-                                      bench_teacher, bench_train_step, format_table, machine)
+from tgrip.utils.benchmarking import (bench_contention, bench_data, bench_gather_backward,
+                                      bench_metric, bench_model, bench_teacher, bench_train_step,
+                                      format_table, machine)
 
 
 def parse_args(argv=None):
@@ -75,6 +76,10 @@ def parse_args(argv=None):
     parser.add_argument('--train-step', action='store_true',
                         help='--model: peak memory and time of one training step, with and '
                         'without activation checkpointing (with_cp)')
+    parser.add_argument('--gather-backward', action='store_true',
+                        help='--model: one training step with the deformable attention\'s '
+                        'sort-free gather backward and with F.embedding_bag\'s own, '
+                        'interleaved over --repeats rounds')
     parser.add_argument('--threads', type=int, default=None,
                         help='torch intra-op threads (default: torch\'s); 1 gives stable CPU '
                         'figures on a shared machine')
@@ -113,6 +118,9 @@ def main(argv=None):
                             modes=args.modes, reference=args.reference_attention)
         if args.train_step:
             rows += bench_train_step(args.model, args.cfg_options, args.device)
+        if args.gather_backward:
+            rows += bench_gather_backward(args.model, args.repeats, args.cfg_options,
+                                          args.device)
     if args.metric:
         rows += bench_metric(args.metric, args.windows, args.repeats, args.cfg_options)
     if args.contention:  # --repeats = rounds; 3 steps each (a demo-size step takes seconds)

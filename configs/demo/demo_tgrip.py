@@ -28,23 +28,25 @@ semantic_cache = dict(root='data/demo/semantic_cache')
 
 # the semantic head's width and the transform's teacher / cache follow `semantic_teacher` and
 # `semantic_cache` (late-bound by the tools: tgrip/utils/semantic_refs.py)
-# test_cfg.semantic: predict also runs the head (pred_semantic) for the semantic metric below;
-# the cosine loss: see the train pipeline
+# test_cfg.semantic: predict also runs the head (pred_semantic) for the semantic metric below.
 # The head is wider and deeper than tgrip_tiny's (64 channels, 2 residual blocks: a 9-cell
 # receptive field sees a whole bus, 11 m) so that the footprint can tell the classes apart.
-model = dict(semantic_head=dict(_base_.semantic_head, hidden_channels=64, num_blocks=2,
-                                loss_semantic=dict(type='SemanticCosineLoss',
-                                                   cell_selection='balanced')),
+# Its loss is the paper's: SemanticCosineLoss over the cells with a target.
+model = dict(semantic_head=dict(_base_.semantic_head, hidden_channels=64, num_blocks=2),
              test_cfg=dict(semantic=True))
 
-# as demo_baseline.py (no BEV rigid augmentation), plus the teacher targets of the present frame.
-# Background cells get the teacher's embedding of "Empty background with no objects" (the
-# authors' background policy; cosine 0.03-0.13 to the class prompts) and the cosine loss weighs
-# background and vehicle cells half and half: the head then says "nothing here" off the
-# vehicles, so a prompt's similarity map lights up its class only.
+# as demo_baseline.py (no BEV rigid augmentation), plus the teacher targets of the present frame
+# with the paper's zero background (Algorithm 1: background cells carry no target, so the loss
+# sees the vehicle cells only). Measured on the stage-1 checkpoint's frozen BEV features (18
+# training / 6 held-out windows, 144 iterations, 2 seeds): held-out top-1 51-52 % and truck
+# 73-88 % with the zero background, 41-42 % and truck 0-1 % when half the loss goes to the
+# authors' "Empty background with no objects" sentence on the background cells (even 10 % of it:
+# 50-51 %, truck 58-69 %): fitting the background pulls the head towards the mean vehicle, "car".
+# The prompt pictures therefore show the similarity on the predicted vehicle cells
+# (BEVInstanceVisualizer(similarity_cells='predicted')).
 train_pipeline = [
     *[t for t in _base_.train_pipeline if t['type'] not in ('BEVRigidAug', 'PackBEVInputs')],
-    dict(type='LoadSemanticTargets', background='text'),
+    dict(type='LoadSemanticTargets'),
     dict(type='PackBEVInputs'),
 ]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
@@ -57,18 +59,24 @@ test_pipeline = [
 ]
 test_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 # BEVSemanticMetric (keys sem/*): nearest class prompt per vehicle cell, and the IoU of the cells
-# whose cosine to a prompt is above 0.7 (the demo prompts' embeddings have cosines 0.3-0.62 with
-# each other, car / police car 0.71, and 0.03-0.13 with the background sentence); teacher /
-# cache filled in by the tools as for LoadSemanticTargets.
-test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=0.7)]
+# whose cosine to a prompt is above the teacher's semantic_iou_threshold (0.7: the demo prompts'
+# embeddings have cosines 0.23-0.62 with each other, car / police car 0.71); teacher / cache
+# filled in by the tools as for LoadSemanticTargets.
+test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=None)]
 
-# Stage 2 at stage 1's max lr (the paper: a tenth; measured here: at 1e-3 for 72 iterations the
-# fresh head only learned the mean vehicle embedding, "car" everywhere), 8 epochs = 144
-# iterations, validated once at the end (so the best-VPQ checkpoint is the trained head).
+# Stage 2 as the paper: the trunk at a tenth of stage 1's peak lr (3e-4 here), the fresh parts
+# (semantic head, learned loss weights) at 10x that, i.e. stage 1's 3e-3: ParamwiseOneCycleLR
+# keeps the paramwise lr_mult through the OneCycle schedule (mmengine's OneCycleLR gives every
+# group one peak). Measured on the held-out scene: the whole network at 3e-3 fits the head but
+# drifts the trunk (top-1 49 %, truck 0 %); the trunk at 3e-4 keeps stage 1's class separation
+# (top-1 54 %, truck 88 %, bus 73 %). 8 epochs = 144 iterations, validated once at the end (so
+# the best-VPQ checkpoint is the trained head).
 max_epochs = 8
-lr = 3e-3
-optim_wrapper = dict(optimizer=dict(lr=lr))
-param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
+lr = 3e-4
+optim_wrapper = dict(optimizer=dict(lr=lr), paramwise_cfg=dict(custom_keys={
+    'semantic_head': dict(lr_mult=10.0), 'loss_weighting': dict(lr_mult=10.0)}))
+param_scheduler = [dict(_base_.one_cycle, type='ParamwiseOneCycleLR', eta_max=lr,
+                        end=max_epochs)]
 train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
 default_hooks = dict(checkpoint=dict(interval=4))
 

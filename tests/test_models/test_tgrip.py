@@ -160,6 +160,35 @@ def test_predict_runs_the_semantic_head_with_test_cfg_semantic():
         baseline(**data, mode='predict')
 
 
+def test_test_cfg_semantic_auto_follows_the_teacher_targets():
+    """semantic='auto' (the stage-2 recipe): the head runs for a batch whose samples carry
+    teacher targets (the test pipeline) and not for one without (validation); same map as
+    semantic=True; any other value is refused."""
+    model = build(semantic_cfg(test_cfg=dict(semantic='auto'))).eval()
+    calls = []
+    model.semantic_head.register_forward_hook(lambda *a: calls.append(1))
+    data = model.data_preprocessor(collate([make_window()]), False)
+    plain = model(**data, mode='predict')[0]
+    assert not calls and 'pred_semantic' not in plain
+    data = model.data_preprocessor(collate([make_window()]), False)
+    add_semantic_targets(data['data_samples'][0], TEACHER_DIM)
+    sample = model(**data, mode='predict')[0]
+    assert calls == [1] and sample.pred_semantic.shape == (TEACHER_DIM, 40, 40)
+    assert torch.equal(sample.pred_instance, plain.pred_instance)
+    forced = build(semantic_cfg(test_cfg=dict(semantic=True))).eval()
+    assert torch.allclose(forced(**data, mode='predict')[0].pred_semantic,
+                          sample.pred_semantic)
+    # a baseline under 'auto' never runs a head it does not have (fresh samples: predict
+    # writes its fields into the samples it is given)
+    baseline = build(tiny_model_cfg(test_cfg=dict(semantic='auto'))).eval()
+    data = model.data_preprocessor(collate([make_window()]), False)
+    add_semantic_targets(data['data_samples'][0], TEACHER_DIM)
+    assert 'pred_semantic' not in baseline(**data, mode='predict')[0]
+    bad = build(semantic_cfg(test_cfg=dict(semantic='yes'))).eval()
+    with pytest.raises(ValueError, match="True, False or 'auto'"):
+        bad(**data, mode='predict')
+
+
 # --------------------------------------------------------------------------- gradients
 def _train_step_grads(model, batch):
     model.train()

@@ -45,6 +45,24 @@ def test_train_step_rows_with_and_without_checkpointing(tmp_path):
     assert 'with_cp=True' in format_table(rows)
 
 
+def test_gather_backward_rows_interleave_both_backwards(tmp_path, monkeypatch):
+    """--gather-backward: both variants timed in alternation; the sort-free one really runs
+    its own backward and the baseline F.embedding_bag's (calls counted, not timed)."""
+    import tgrip.models.layers.weighted_row_sum as wrs
+    from tgrip.utils.benchmarking import bench_gather_backward, format_table
+    calls = []
+    original = wrs.WeightedRowSum.backward
+    monkeypatch.setattr(wrs.WeightedRowSum, 'backward', staticmethod(
+        lambda ctx, grad: calls.append(wrs._BUILTIN) or original(ctx, grad)))
+    rows = bench_gather_backward(DEMO_TGRIP, repeats=1, device='cpu', cfg_options={
+        'test_dataloader.dataset.data_root': f'{tmp_path}/'})
+    assert [r['gather'] for r in rows] == ['row-sum backward (default)', 'embedding_bag backward']
+    # the sort-free backward ran, and never inside the baseline's builtin_backward context
+    assert calls and not any(calls)
+    assert rows[1]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
+    assert 'embedding_bag backward' in format_table(rows)
+
+
 def test_contention_rows_measure_each_setting_in_its_own_process():
     """One round, one step: the measured process runs with the setting's environment (1 thread
     here, idle and beside the spinning process) and the row reports both times."""

@@ -75,3 +75,21 @@ def test_explicit_values_are_kept_and_missing_ones_are_named():
 def test_unresolved_transform_is_a_clear_error():
     with pytest.raises(ValueError, match='resolve_semantic_refs'):
         LoadSemanticTargets()
+
+
+def test_semantic_metric_threshold_comes_from_the_teacher_config():
+    """The stage-2 recipe's BEVSemanticMetric leaves threshold unset; it follows the teacher's
+    semantic_iou_threshold, also when a child re-binds it, and a missing one is named."""
+    def metric(cfg):
+        (m, ) = [e for e in cfg.test_evaluator if e['type'] == 'BEVSemanticMetric']
+        return m
+    cfg = Config.fromfile(osp.join(CONFIGS, 'tgrip_clipl14_long.py'))
+    assert metric(cfg)['threshold'] is None
+    assert metric(resolve_semantic_refs(cfg))['threshold'] == cfg.semantic_iou_threshold == 0.25
+    text = resolve_semantic_refs(Config.fromfile(
+        osp.join(CONFIGS, 'ablations', 'cue', 'tgrip_clipb16_long_text.py')))
+    assert metric(text)['threshold'] == 0.9
+    cfg = Config.fromfile(osp.join(CONFIGS, 'tgrip_clipb16_short.py'))
+    cfg.semantic_iou_threshold = None
+    with pytest.raises(KeyError, match='semantic_iou_threshold'):
+        resolve_semantic_refs(cfg)

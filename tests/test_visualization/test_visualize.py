@@ -282,3 +282,41 @@ def test_prompt_texts_follow_the_teacher():
     assert prompt_texts(['truck']) == ['a photo of a truck']  # no teacher: the CLIP template
     emb = prompt_embeddings(dict(TINY_TEACHER), ['truck', 'a photo of a truck'])
     assert torch.allclose(emb['truck'], emb['a photo of a truck'])
+
+
+def test_similarity_maps_are_drawn_on_predicted_vehicle_cells():
+    """similarity_cells='predicted' (default): the prompt heatmaps of the window picture and of
+    the query picture are grey off the present frame's predicted vehicles and a heatmap on them;
+    'all' draws every cell."""
+    from mmengine.structures import BaseDataElement
+
+    from tgrip.visualization import BEVInstanceVisualizer
+    from tgrip.visualization.bev_visualizer import OFF_CELL_GREY
+    grid = dict(xbound=(-40.0, 40.0, 1.0), ybound=(-40.0, 40.0, 1.0))
+    seg = np.zeros((6, 80, 80), np.int64)
+    seg[0, 10:20, 30:50] = 1  # present frame (output frame 0)
+    seg[1:, 60:70, 5:15] = 1  # future frames only: not a present vehicle
+    meta = dict(output_frames=[0, 1, 2, 3, 4, 5])
+    sample = BaseDataElement(metainfo=meta, pred_segmentation=torch.as_tensor(seg),
+                             pred_instance=torch.as_tensor(seg))
+    torch.manual_seed(0)
+    semantic, emb = torch.randn(8, 80, 80), torch.randn(8)
+    scale = 3
+    for mode in ('predicted', 'all'):
+        vis = BEVInstanceVisualizer(name=f'test_similarity_cells_{mode}', bev_grid=grid,
+                                    scale=scale, similarity_cells=mode)
+        for draw, panel in ((lambda: vis.compose(sample, None, semantic, {'p': emb}), 'sim: p'),
+                            (lambda: vis.compose_query(sample, 'p', semantic, emb), '"p"')):
+            pic = draw()
+            x0, y0, x1, y1 = dict(vis.layout)[panel]
+            assert (x1 - x0, y1 - y0) == (80 * scale, 80 * scale), panel
+            centre = pic[y0 + 1:y1:scale, x0 + 1:x1:scale]  # one pixel per cell
+            grey = (centre == OFF_CELL_GREY).all(-1)  # (80, 80)
+            assert not grey[10:20, 30:50].any(), (mode, panel)  # present vehicles: heatmap
+            below_title = grey[25:79, 1:79]
+            if mode == 'predicted':
+                assert below_title.all(), (mode, panel)  # off the vehicles (and future-only)
+            else:
+                assert not below_title.any(), (mode, panel)
+    with pytest.raises(ValueError, match='similarity_cells'):
+        BEVInstanceVisualizer(name='test_similarity_cells_bad', similarity_cells='vehicles')

@@ -1,4 +1,4 @@
-"""Training-loop extensions (hooks, loops, optimizer helpers, DataLoader worker seeding).
+"""Training-loop extensions (hooks, schedulers, loops, optimizer helpers, DataLoader worker seeding).
 
 Importing this package also imports ``mmengine.optim`` and ``mmengine.hooks``: they register
 torch's optimizers / schedulers and mmengine's hooks into the root registries, so names such as
@@ -10,8 +10,9 @@ import mmengine.optim  # noqa: F401
 
 from .hooks import (BEVVisualizationHook, CheckpointGuardHook, RandomStateHook,
                     RankZeroLoggerHook, StageCheckpointHook, add_checkpoint_guard)
+from .schedulers import ParamwiseOneCycleLR
 from .worker_seeding import seed_worker_from_torch
 
 __all__ = ['RandomStateHook', 'StageCheckpointHook', 'BEVVisualizationHook',
            'RankZeroLoggerHook', 'seed_worker_from_torch', 'CheckpointGuardHook',
-           'add_checkpoint_guard']
+           'add_checkpoint_guard', 'ParamwiseOneCycleLR']

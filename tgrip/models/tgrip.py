@@ -77,7 +77,10 @@ class TGRIP(BaseModel):
             ``postprocess`` (e.g. a conf-threshold sweep from the command line), and
             ``semantic=True`` makes ``predict`` also run the semantic head (``pred_semantic``,
             for the semantic metric and the query tool; off by default: the head is
-            training-only).
+            training-only); ``semantic='auto'`` runs it for the batches whose data samples
+            carry teacher targets (``gt_semantic_index``, from ``LoadSemanticTargets``), so a
+            test pipeline with targets gets the semantic metric and validation without them
+            does not pay for the head.
         data_preprocessor (dict, optional): default ``BEVDataPreprocessor`` (ImageNet RGB).
         init_cfg (dict, optional): mmengine init config.
     """
@@ -271,7 +274,7 @@ class TGRIP(BaseModel):
     @torch.no_grad()
     def predict(self, inputs: Dict[str, Tensor],
                 data_samples: Optional[List[BEVDataSample]] = None) -> List[BEVDataSample]:
-        """Instance prediction; the semantic head runs only with ``test_cfg.semantic``.
+        """Instance prediction; the semantic head runs only as ``test_cfg.semantic`` says.
 
         Fills every data sample with ``pred_segmentation`` (T_out, H, W) long (argmax),
         ``pred_instance`` (T_out, H, W) long ids (0 = background), ``pred_flow``
@@ -279,7 +282,15 @@ class TGRIP(BaseModel):
         (T_out, 2, H, W), and with ``test_cfg.semantic`` ``pred_semantic`` (D, H, W), the
         present frame.
         """
-        with_semantic = bool(self.test_cfg.get('semantic', False))
+        with_semantic = self.test_cfg.get('semantic', False)
+        if with_semantic == 'auto':
+            # the test pipeline loaded teacher targets (LoadSemanticTargets): a semantic metric
+            # will read pred_semantic; a validation pipeline without them skips the head
+            with_semantic = (self.semantic_head is not None and bool(data_samples) and all(
+                'gt_semantic_index' in sample for sample in data_samples))
+        elif not isinstance(with_semantic, bool):
+            raise ValueError(f"TGRIP: test_cfg.semantic must be True, False or 'auto', got "
+                             f'{with_semantic!r}')
         if with_semantic and self.semantic_head is None:
             raise ValueError('TGRIP: test_cfg.semantic=True but the model has no semantic head')
         outputs = self._forward(inputs, data_samples, with_semantic=with_semantic)

@@ -10,7 +10,9 @@ fields unset and every tool fills them from the top level after ``--cfg-options`
   (from its config alone: no weights are loaded), so teacher configs do not state it;
 - in every ``LoadSemanticTargets`` step (any pipeline) and every ``BEVSemanticMetric`` entry
   (any evaluator): ``teacher`` <- ``semantic_teacher``, ``cache_root`` <-
-  ``semantic_cache['root']``, ``embed_dim`` <- the head's width.
+  ``semantic_cache['root']``, ``embed_dim`` <- the head's width;
+- a ``BEVSemanticMetric`` entry with ``threshold=None``: ``threshold`` <- the top-level
+  ``semantic_iou_threshold`` (a teacher config states it: prompt cosines depend on the teacher).
 
 Values a config sets explicitly are kept. A teacher is swapped by config alone: a child that
 re-binds ``semantic_teacher`` (``_base_ = [stage-2 recipe, teacher]``, see configs/ablations/),
@@ -23,7 +25,8 @@ __all__ = ['resolve_semantic_refs', 'SEMANTIC_TARGET_TYPES', 'SEMANTIC_REF_TYPES
 
 SEMANTIC_TARGET_TYPES = ('LoadSemanticTargets', 'tgrip.LoadSemanticTargets')
 # every config entry that reads the teacher's cache: the transform and the semantic metric
-SEMANTIC_REF_TYPES = SEMANTIC_TARGET_TYPES + ('BEVSemanticMetric', 'tgrip.BEVSemanticMetric')
+METRIC_TYPES = ('BEVSemanticMetric', 'tgrip.BEVSemanticMetric')
+SEMANTIC_REF_TYPES = SEMANTIC_TARGET_TYPES + METRIC_TYPES
 
 
 def _plain(value):
@@ -79,4 +82,10 @@ def resolve_semantic_refs(cfg):
             step['cache_root'] = cache['root']
         if step.get('embed_dim') is None:
             step['embed_dim'] = width if width is not None else _teacher_width(step['teacher'])
+        if step['type'] in METRIC_TYPES and 'threshold' in step and step['threshold'] is None:
+            if cfg.get('semantic_iou_threshold') is None:
+                raise KeyError(f'{step["type"]}.threshold is not set and the config has no '
+                               'semantic_iou_threshold (the teacher configs in '
+                               'configs/_base_/teachers/ state one)')
+            step['threshold'] = float(cfg['semantic_iou_threshold'])
     return cfg

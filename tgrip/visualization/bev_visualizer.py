@@ -29,7 +29,8 @@ from .bev_drawing import PALETTE, heatmap, label
 
 __all__ = ['BEVInstanceVisualizer', 'render_instance_future', 'render_camera_strip',
            'pca_rgb', 'pca_basis', 'semantic_target_map', 'cosine_similarity_map',
-           'ego_box_pixels', 'write_gif', 'EGO_SIZE']
+           'ego_box_pixels', 'write_gif', 'EGO_SIZE', 'predicted_vehicle_cells',
+           'similarity_picture']
 
 # nuScenes ego vehicle (Renault Zoe) length x width in metres, as in the authors' pictures.
 EGO_SIZE = (4.087, 1.562)
@@ -273,6 +274,32 @@ def write_gif(frames: Sequence[np.ndarray], path: str, duration_ms: int = 500) -
     return path
 
 
+_SIMILARITY_CELLS = ('predicted', 'all')
+OFF_CELL_GREY = (60, 60, 60)  # similarity heatmaps: cells outside the predicted vehicles
+
+
+def predicted_vehicle_cells(data_sample) -> Optional[np.ndarray]:
+    """(H, W) bool: the present frame's predicted vehicle cells (``pred_segmentation`` > 0),
+    or None when the sample has no prediction."""
+    if 'pred_segmentation' not in data_sample:
+        return None
+    seg = _np(data_sample.get('pred_segmentation')).astype(np.int64)
+    if seg.ndim == 3:
+        frames = list(data_sample.metainfo.get('output_frames') or [0])
+        seg = seg[frames.index(0) if 0 in frames else 0]
+    return seg > 0
+
+
+def similarity_picture(sim: np.ndarray, lo: float, hi: float,
+                       cells: Optional[np.ndarray] = None) -> np.ndarray:
+    """(H, W) cosine similarity -> RGB heatmap in [lo, hi]; outside ``cells`` (bool (H, W))
+    dark grey."""
+    pic = heatmap(sim, lo, hi)
+    if cells is not None:
+        pic[~cells] = OFF_CELL_GREY
+    return pic
+
+
 @VISUALIZERS.register_module()
 class BEVInstanceVisualizer(Visualizer):
     """mmengine Visualizer for BEV instance prediction windows.
@@ -284,14 +311,24 @@ class BEVInstanceVisualizer(Visualizer):
         cam_height (int): height of each camera tile.
         min_alpha (float): opacity of the last future frame.
         similarity_range (tuple): colour range of the cosine-similarity heatmaps (viridis).
+        similarity_cells (str): where the prompt-similarity heatmaps are drawn: ``'predicted'``
+            (default) the present frame's predicted vehicle cells (the rest dark grey) when the
+            sample has ``pred_segmentation``, else every cell; ``'all'`` every cell. The
+            question of the paper's query figure is "which of the vehicles is a truck": the
+            semantic head is supervised on vehicle cells only (the zero-background policy of
+            the paper's Algorithm 1), so off the vehicles its similarity carries no meaning.
         Remaining arguments go to :class:`mmengine.visualization.Visualizer` (``name``,
         ``vis_backends``, ``save_dir``).
     """
 
     def __init__(self, name: str = 'visualizer', bev_grid: Optional[dict] = None,
                  scale: int = 3, cam_height: int = 96, min_alpha: float = 0.2,
-                 similarity_range=(0.0, 1.0), **kwargs):
+                 similarity_range=(0.0, 1.0), similarity_cells: str = 'predicted', **kwargs):
         super().__init__(name=name, **kwargs)
+        if similarity_cells not in _SIMILARITY_CELLS:
+            raise ValueError(f'BEVInstanceVisualizer: similarity_cells must be one of '
+                             f'{_SIMILARITY_CELLS}, got {similarity_cells!r}')
+        self.similarity_cells = similarity_cells
         self.bev_grid = bev_grid
         self.scale = scale
         self.cam_height = cam_height
@@ -317,7 +354,8 @@ class BEVInstanceVisualizer(Visualizer):
         return panels
 
     def semantic_panels(self, semantic, text_embeddings: Optional[Dict[str, np.ndarray]] = None,
-                        mask=None, target=None, names: Optional[list] = None) -> List[np.ndarray]:
+                        mask=None, target=None, names: Optional[list] = None,
+                        cells: Optional[np.ndarray] = None) -> List[np.ndarray]:
         """PCA of the (D, H, W) semantic features and one similarity heatmap per prompt.
 
         With ``target`` (:func:`semantic_target_map` of the sample) two panels come first: the
@@ -326,7 +364,8 @@ class BEVInstanceVisualizer(Visualizer):
         the teacher's space), titled with the mean cosine similarity there. Background is
         white, vehicle cells without an embedding (ignored by the loss) grey. The full-map PCA
         of the prediction (its own basis, every cell) follows, as in the paper's Fig. 6.
-        The panels' titles are appended to ``names`` when given.
+        The similarity heatmaps are drawn on ``cells`` ((H, W) bool, the rest dark grey; None:
+        every cell). The panels' titles are appended to ``names`` when given.
         """
         up = lambda im: cv2.resize(im, None, fx=self.scale, fy=self.scale,  # noqa: E731
                                    interpolation=cv2.INTER_NEAREST)
@@ -358,10 +397,17 @@ class BEVInstanceVisualizer(Visualizer):
             lo, hi = self.similarity_range
             for prompt, emb in (text_embeddings or {}).items():
                 sim = cosine_similarity_map(semantic, emb)
-                panels.append(_frame(label(up(heatmap(sim, lo, hi)), f'sim: {prompt}')))
+                panels.append(_frame(label(up(similarity_picture(sim, lo, hi, cells)),
+                                           f'sim: {prompt}')))
                 if names is not None:
                     names.append(f'sim: {prompt}')
         return panels
+
+    def _similarity_cells(self, data_sample) -> Optional[np.ndarray]:
+        """The cells the similarity heatmaps are drawn on (``similarity_cells``)."""
+        if self.similarity_cells == 'all':
+            return None
+        return predicted_vehicle_cells(data_sample)
 
     def compose(self, data_sample, cameras=None, semantic=None, text_embeddings=None,
                 draw_gt: bool = True, draw_pred: bool = True) -> np.ndarray:
@@ -385,7 +431,8 @@ class BEVInstanceVisualizer(Visualizer):
             sem_names = []
             panels = self.semantic_panels(semantic, text_embeddings,
                                           target=semantic_target_map(data_sample),
-                                          names=sem_names)
+                                          names=sem_names, cells=self._similarity_cells(
+                                              data_sample))
             rows.append((panels, sem_names, set()))
         if not rows:
             raise ValueError('BEVInstanceVisualizer: nothing to draw (no cameras, instance maps '
@@ -418,12 +465,14 @@ class BEVInstanceVisualizer(Visualizer):
                       cameras=None) -> np.ndarray:
         """The open-vocabulary BEV query of one window (RGB uint8): the cameras, then the cosine
         similarity of every cell with ``embedding`` (the (D,) text embedding of ``prompt``; the
-        present-frame predicted instances outlined in white), GT | prediction. Each row fills
+        present-frame predicted instances outlined in white; see ``similarity_cells``), GT |
+        prediction. Each row fills
         the canvas width as in :meth:`compose`; ``self.layout`` lists the panels."""
         sim = cosine_similarity_map(semantic, embedding)
         lo, hi = self.similarity_range
-        pic = cv2.resize(heatmap(sim, lo, hi), None, fx=self.scale, fy=self.scale,
-                         interpolation=cv2.INTER_NEAREST)
+        cells = self._similarity_cells(data_sample)
+        pic = cv2.resize(similarity_picture(sim, lo, hi, cells), None, fx=self.scale,
+                         fy=self.scale, interpolation=cv2.INTER_NEAREST)
         if 'pred_instance' in data_sample:
             ids = _np(data_sample.get('pred_instance')).astype(np.int64)
             frames = list(data_sample.metainfo.get('output_frames') or [0])
@@ -433,7 +482,8 @@ class BEVInstanceVisualizer(Visualizer):
             contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
             cv2.drawContours(pic, contours, -1, (255, 255, 255), 1)
         names = [f'"{prompt}"']
-        bottom = [_frame(label(pic, f'"{prompt}" (cos {lo:g}..{hi:g})'))]
+        where = ', pred. vehicles' if cells is not None else ''
+        bottom = [_frame(label(pic, f'"{prompt}" cos {lo:g}..{hi:g}{where}'))]
         bottom += self.instance_panels(data_sample, names=names)
         rows = []
         if cameras is not None:

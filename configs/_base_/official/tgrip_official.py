@@ -9,6 +9,9 @@ model = _base_.official_model
 train_dataloader = dict(dataset=dict(pipeline=_base_.official_train_pipeline))
 val_dataloader = dict(dataset=dict(pipeline=_base_.official_test_pipeline))
 test_dataloader = val_dataloader
+# IoU / VPQ only: their test pipeline loads no teacher targets (the semantic metric of the stage-2
+# recipe would need a cache of their teacher for the val split)
+test_evaluator = dict(_delete_=True, type='BEVInstanceMetric')
 # the converted checkpoint (tools/model_converters/tgrip_official_to_mmengine.py); fine-tuning
 # starts from it, there is no stage 1
 stage1_config = None

@@ -15,7 +15,9 @@
 _base_ = ['../datasets/nus_bev.py', '../models/tgrip.py',
           '../schedules/onecycle_40e_finetune.py', '../default_runtime.py']
 
-model = dict(semantic_head=_base_.semantic_head)
+# test_cfg.semantic='auto': predict runs the semantic head for batches that carry teacher targets
+# (the test pipeline below), not for validation during training (no targets: no cost).
+model = dict(semantic_head=_base_.semantic_head, test_cfg=dict(semantic='auto'))
 # Teacher targets of the present frame, right after GenerateBEVTargets (training only; the
 # pipelines do not depend on the range, so this one splice serves both).
 train_pipeline = [
@@ -24,3 +26,15 @@ train_pipeline = [
     _base_.train_pipeline[-1],  # PackBEVInputs
 ]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
+# tools/test.py: IoU / VPQ and the semantic metrics (BEVSemanticMetric, keys sem/*: cosine to
+# the teacher target, nearest class prompt per vehicle cell, per-prompt IoU above the teacher's
+# `semantic_iou_threshold`, late-bound like the cache) on the test split, whose pipeline loads the
+# teacher targets of the present frame (tools/create_semantic_gt.py encodes train and val).
+# Validation keeps the instance metric only.
+test_pipeline = [
+    *_base_.test_pipeline[:-1],
+    dict(type='LoadSemanticTargets'),
+    _base_.test_pipeline[-1],
+]
+test_dataloader = dict(dataset=dict(pipeline=test_pipeline))
+test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=None)]

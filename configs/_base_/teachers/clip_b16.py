@@ -5,3 +5,8 @@
 # head takes its width from the teacher's describe() (open_clip's model table: 512 here).
 semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-B-16', pretrained='openai')
 semantic_cache = dict(root='data/nuscenes/semantic_cache', dtype='float16')
+# sem/iou_<class> (BEVSemanticMetric): a cell shows a prompt above this cosine. The targets are
+# image embeddings and the prompts text embeddings; CLIP puts a matching image-text pair at a cosine
+# of about 0.25-0.35 and unrelated pairs lower. A starting value, not calibrated on nuScenes here
+# (no CLIP weights offline); sem/cos and sem/top1 need no threshold.
+semantic_iou_threshold = 0.25

@@ -4,3 +4,6 @@
 semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-B-16-SigLIP2',
                         pretrained='webli')
 semantic_cache = dict(root='data/nuscenes/semantic_cache', dtype='float16')
+# sem/iou_<class> threshold: SigLIP's image-text cosines sit lower than CLIP's (its sigmoid loss has
+# a learned bias); a starting value, not calibrated here.
+semantic_iou_threshold = 0.1

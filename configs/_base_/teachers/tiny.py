@@ -4,3 +4,5 @@
 semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='tgrip-tiny-random',
                         pretrained=None, init_seed=0)
 semantic_cache = dict(root='data/demo/semantic_cache', dtype='float16')
+# sem/iou_<class> threshold: a random-init teacher has no meaning; 0.5 only exercises the metric.
+semantic_iou_threshold = 0.5

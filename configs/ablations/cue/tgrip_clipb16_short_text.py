@@ -7,3 +7,6 @@ _base_ = ['../../tgrip_clipb16_short.py']
 # The same open_clip model and weights as the image teacher, its text tower; the cache keeps one
 # store per teacher, so this one sits beside the image teacher's.
 semantic_teacher = dict(type='OpenCLIPTextTeacher')
+# the targets are the CLIP text embeddings of the prompts, which sit at cosines of about 0.7-0.9
+# with each other: the IoU threshold is higher than the image teachers' (not calibrated here)
+semantic_iou_threshold = 0.9

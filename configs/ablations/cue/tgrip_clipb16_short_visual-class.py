@@ -6,3 +6,6 @@ _base_ = ['../../tgrip_clipb16_short.py']
 
 # The same open_clip model and weights, image and text towers fused; its own cache store.
 semantic_teacher = dict(type='FusedTeacher')
+# the target normalize(unit image + unit prompt) has a cosine of about (1 + c) / sqrt(2 + 2c) with
+# its prompt, c the image-text cosine (~0.3): ~0.8 (not calibrated here)
+semantic_iou_threshold = 0.7

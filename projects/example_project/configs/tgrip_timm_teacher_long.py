@@ -18,3 +18,5 @@ custom_imports = dict(imports=['projects.example_project.timm_teacher'],
 # the base config's semantic_cache.root.
 semantic_teacher = dict(_delete_=True, type='TimmImageTeacher', model_name='resnet18',
                         pretrained=None, init_seed=0)  # 512-d (timm's resnet18 features)
+# IoU / VPQ only: an image teacher without a text tower has no class prompts for BEVSemanticMetric
+test_evaluator = dict(_delete_=True, type='BEVInstanceMetric')

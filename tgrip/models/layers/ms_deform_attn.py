@@ -25,6 +25,8 @@ from torch import nn
 
 from tgrip.registry import MODELS
 
+from .weighted_row_sum import weighted_row_sum
+
 __all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch', 'ms_deform_attn_fast',
            'ms_deform_attn_gather', 'gather_pixels', 'use_gather_path', 'reference_attention',
            'MSDeformAttn']
@@ -247,8 +249,7 @@ def gather_pixels(value: torch.Tensor, shapes: List[Tuple[int, int]], pix_x: tor
     torch.add(first, row_step, out=idx[:, :, :, 2])
     torch.add(idx[:, :, :, 2], m, out=idx[:, :, :, 3])
     taps = 4 * num_levels * num_points
-    out = F.embedding_bag(idx.view(-1, taps), table, mode='sum',
-                          per_sample_weights=wts.view(-1, taps))
+    out = weighted_row_sum(table, idx.view(-1, taps), wts.view(-1, taps))
     return out.view(bs, num_query, m * head_dims)
 
 

@@ -5,9 +5,9 @@ semantic teacher, the network, the post-processing + metric, and training beside
 from .contention import bench_contention
 from .data import bench_data
 from .metric import bench_metric
-from .model import bench_model, bench_train_step
+from .model import bench_gather_backward, bench_model, bench_train_step
 from .report import format_table, machine
 from .teacher import NUSCENES_TRAINVAL, bench_teacher, store_bytes
 
-__all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step', 'bench_metric',
-           'bench_contention', 'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL']
+__all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step',
+           'bench_gather_backward', 'bench_metric', 'bench_contention', 'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL']

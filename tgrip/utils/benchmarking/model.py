@@ -1,4 +1,5 @@
 """Parameters, forward latency and peak memory of a config's network."""
+import contextlib
 import copy
 import os.path as osp
 import statistics
@@ -6,8 +7,8 @@ import time
 
 from tgrip.utils.config_loading import load_config
 
-__all__ = ['bench_model', 'bench_train_step', 'streaming_step', 'compile_model',
-           'default_device']
+__all__ = ['bench_model', 'bench_train_step', 'bench_gather_backward', 'streaming_step',
+           'compile_model', 'default_device']
 
 
 def _model_inputs(cfg, batch_size: int, device):
@@ -305,4 +306,58 @@ def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False,
                          bev_size=tuple(model.bev_size), latency_ms=elapsed, peak_mib=peak,
                          memory=memory))
         del model, outputs
+    return rows
+
+
+def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, device=None) -> list:
+    """One training step (as :func:`bench_train_step`, no activation checkpointing) with the
+    deformable attention's sort-free gather backward
+    (:func:`tgrip.models.layers.weighted_row_sum.weighted_row_sum`) and with
+    ``F.embedding_bag``'s own backward, interleaved: ``repeats`` rounds after one untimed step
+    of each, one process, same weights and inputs; rows give the median and every round."""
+    import torch
+    from mmengine.registry import init_default_scope
+
+    from tgrip.models.layers.weighted_row_sum import builtin_backward
+    from tgrip.utils import register_all_modules
+    register_all_modules(init_default_scope=False)
+    dev = torch.device(device) if device else default_device()
+    acc = _accelerator(dev)
+    cfg = load_config(config, cfg_options)
+    init_default_scope(cfg.get('default_scope', 'tgrip'))
+    torch.manual_seed(0)
+    model, batch, source = _model_inputs(cfg, 1, dev)
+    model = model.to(dev).train()
+    inputs = model.data_preprocessor(batch, True)['inputs']
+    inputs = {k: v.to(dev) if hasattr(v, 'to') else v for k, v in inputs.items()}
+
+    def step():
+        model.zero_grad(set_to_none=True)
+        start = time.perf_counter()
+        outputs = model._forward(inputs, with_semantic=model.semantic_head is not None)
+        sum(v.float().square().mean() for v in outputs.values()).backward()
+        if acc is not None:
+            acc.synchronize(dev)
+        return 1000.0 * (time.perf_counter() - start)
+
+    variants = (('row-sum backward (default)', contextlib.nullcontext),
+                ('embedding_bag backward', builtin_backward))
+    times = {name: [] for name, _ in variants}
+    for round_ in range(repeats + 1):
+        for name, context in variants:
+            torch.manual_seed(round_)  # the same dropout masks for both
+            with context():
+                elapsed = step()
+            if round_:  # the first round warms up
+                times[name].append(elapsed)
+    base = statistics.median(times[variants[1][0]])
+    rows = []
+    for name, _ in variants:
+        median = statistics.median(times[name])
+        rows.append(dict(section='model', config=osp.basename(config), mode='train_step',
+                         gather=name, batch_size=1, device=dev.type, inputs=source,
+                         img_hw=tuple(inputs['imgs'].shape[-2:]),
+                         bev_size=tuple(model.bev_size), latency_ms=median,
+                         rounds_ms=[round(t) for t in times[name]],
+                         ratio=median / base))
     return rows

@@ -45,6 +45,13 @@ def format_table(rows) -> str:
             lines.append(f'| model | {r["config"]} | parameters | {r["total"] / 1e6:.3f} M total'
                          f', {r["inference"] / 1e6:.3f} M at inference, semantic head '
                          f'{r["semantic_head"] / 1e6:.3f} M ({per}) |')
+        elif r['section'] == 'model' and r['mode'] == 'train_step' and 'gather' in r:
+            lines.append(f'| model | {r["config"]} | one training step, batch '
+                         f'{r["batch_size"]}, {r["device"]}, imgs {r["img_hw"][0]}x'
+                         f'{r["img_hw"][1]}, BEV {r["bev_size"][0]}x{r["bev_size"][1]}, '
+                         f'deformable-attention gather: {r["gather"]} | median '
+                         f'{r["latency_ms"]:.0f} ms = {r["ratio"]:.2f}x the embedding_bag '
+                         f'backward (rounds {r["rounds_ms"]} ms, interleaved) |')
         elif r['section'] == 'model' and r['mode'] == 'train_step':
             lines.append(f'| model | {r["config"]} | one training step, batch '
                          f'{r["batch_size"]}, {r["device"]}, imgs {r["img_hw"][0]}x'

@@ -1,0 +1,3 @@
+from .paramwise_one_cycle_lr import ParamwiseOneCycleLR
+
+__all__ = ['ParamwiseOneCycleLR']
