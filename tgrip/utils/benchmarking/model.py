@@ -248,6 +248,27 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     return rows
 
 
+def _training_model(cfg, dev, state=None):
+    """The config's model in training mode on ``dev`` (weights ``state`` if given) and its
+    preprocessed synthetic / demo inputs of batch 1: ``(model, inputs, source)``."""
+    import torch
+    torch.manual_seed(0)
+    model, batch, source = _model_inputs(cfg, 1, dev)
+    if state is not None:
+        model.load_state_dict(state)
+    model = model.to(dev).train()
+    inputs = model.data_preprocessor(batch, True)['inputs']
+    inputs = {k: v.to(dev) if hasattr(v, 'to') else v for k, v in inputs.items()}
+    return model, inputs, source
+
+
+def _proxy_training_step(model, inputs) -> None:
+    """Forward + backward of a proxy loss (the mean square of every output: synthetic inputs
+    carry no targets)."""
+    outputs = model._forward(inputs, with_semantic=model.semantic_head is not None)
+    sum(v.float().square().mean() for v in outputs.values()).backward()
+
+
 def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False, True)) -> list:
     """Time and peak memory of one training step (forward + backward; the loss is a proxy, the
     mean square of every output, since synthetic inputs carry no targets) with activation
@@ -275,14 +296,9 @@ def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False,
             options[f'model.{part}.with_cp'] = bool(cp)
         cfg = load_config(config, options)
         init_default_scope(cfg.get('default_scope', 'tgrip'))
-        torch.manual_seed(0)
-        model, batch, source = _model_inputs(cfg, 1, dev)
+        model, inputs, source = _training_model(cfg, dev, state)
         if state is None:
             state = copy.deepcopy(model.state_dict())
-        model.load_state_dict(state)
-        model = model.to(dev).train()
-        inputs = model.data_preprocessor(batch, True)['inputs']
-        inputs = {k: v.to(dev) if hasattr(v, 'to') else v for k, v in inputs.items()}
         if acc is not None:
             acc.synchronize(dev)
             acc.empty_cache()
@@ -291,8 +307,7 @@ def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False,
         else:
             rss0, kind = _cpu_peak_start()
         start = time.perf_counter()
-        outputs = model._forward(inputs, with_semantic=model.semantic_head is not None)
-        sum(v.float().square().mean() for v in outputs.values()).backward()
+        _proxy_training_step(model, inputs)
         if acc is not None:
             acc.synchronize(dev)
             peak, memory = (acc.max_memory_allocated(dev) - base) / 2**20, \
@@ -305,7 +320,7 @@ def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False,
                          img_hw=tuple(inputs['imgs'].shape[-2:]),
                          bev_size=tuple(model.bev_size), latency_ms=elapsed, peak_mib=peak,
                          memory=memory))
-        del model, outputs
+        del model
     return rows
 
 
@@ -325,17 +340,12 @@ def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, devic
     acc = _accelerator(dev)
     cfg = load_config(config, cfg_options)
     init_default_scope(cfg.get('default_scope', 'tgrip'))
-    torch.manual_seed(0)
-    model, batch, source = _model_inputs(cfg, 1, dev)
-    model = model.to(dev).train()
-    inputs = model.data_preprocessor(batch, True)['inputs']
-    inputs = {k: v.to(dev) if hasattr(v, 'to') else v for k, v in inputs.items()}
+    model, inputs, source = _training_model(cfg, dev)
 
     def step():
         model.zero_grad(set_to_none=True)
         start = time.perf_counter()
-        outputs = model._forward(inputs, with_semantic=model.semantic_head is not None)
-        sum(v.float().square().mean() for v in outputs.values()).backward()
+        _proxy_training_step(model, inputs)
         if acc is not None:
             acc.synchronize(dev)
         return 1000.0 * (time.perf_counter() - start)
