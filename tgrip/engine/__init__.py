@@ -1,4 +1,5 @@
-"""Training-loop extensions (hooks, schedulers, loops, optimizer helpers, DataLoader worker seeding).
+"""Training-loop extensions (hooks, schedulers, loops, optimizer helpers, DataLoader worker
+seeding).
 
 Importing this package also imports ``mmengine.optim`` and ``mmengine.hooks``: they register
 torch's optimizers / schedulers and mmengine's hooks into the root registries, so names such as

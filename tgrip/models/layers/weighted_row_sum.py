@@ -3,10 +3,11 @@
 The forward is ``F.embedding_bag(mode='sum', per_sample_weights=...)`` (one fused gather). Its
 built-in CPU backward for the table sorts the indices to group duplicates (``aten::sort`` +
 ``_embedding_bag_dense_backward``: 37 % of the self time in one torch.profiler run of a demo
-training step on a 2-core Intel Xeon; ``tools/benchmark.py --gather-backward`` times the two). Here the table gradient is one ``index_add_`` of
-the weighted output gradients (duplicates simply accumulate) and the weight gradient one gather
-and row-wise dot product, both in chunks of bags so that the (bags, taps, D) intermediate stays
-small at the paper's grid. Used by :func:`tgrip.models.layers.gather_pixels`.
+training step on a 2-core Intel Xeon; ``tools/benchmark.py --gather-backward`` times both).
+Here the table gradient is one ``index_add_`` of the weighted output gradients (duplicates
+simply accumulate) and the weight gradient one gather and row-wise dot product, both in chunks
+of bags so that the (bags, taps, D) intermediate stays small at the paper's grid. Used by
+:func:`tgrip.models.layers.gather_pixels`.
 """
 import contextlib
 
@@ -43,7 +44,8 @@ class WeightedRowSum(torch.autograd.Function):
         for start in range(0, bags, step):
             stop = min(bags, start + step)
             g = grad_out[start:stop]  # (c, D)
-            # int64: index_add_ with int32 indices took 3.5x as long (one micro-timing, Xeon, torch 2.14)
+            # int64: index_add_ with int32 indices took 3.5x as long (one micro-timing on the
+            # Xeon, torch 2.14)
             rows = index[start:stop].reshape(-1).long()  # (c taps,)
             if need_table:
                 src = weights[start:stop, :, None] * g[:, None, :]  # (c, taps, D)

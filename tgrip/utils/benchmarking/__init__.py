@@ -10,4 +10,5 @@ from .report import format_table, machine
 from .teacher import NUSCENES_TRAINVAL, bench_teacher, store_bytes
 
 __all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step',
-           'bench_gather_backward', 'bench_metric', 'bench_contention', 'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL']
+           'bench_gather_backward', 'bench_metric',
+           'bench_contention', 'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL']
