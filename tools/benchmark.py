@@ -33,15 +33,15 @@ Sections (each optional, several may be given):
                       and frames (--windows windows).
 The machine (CPU model, cores, torch) is named in the output, so figures can be quoted.
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import json
 
 from mmengine.config import DictAction
 
-from tgrip.utils.benchmarking import (bench_contention, bench_data, bench_gather_backward,
-                                      bench_metric, bench_model, bench_teacher, bench_train_step,
-                                      format_table, machine)
+from tgrip.utils.benchmarking import (THREAD_SETTINGS, bench_contention, bench_data,
+                                      bench_gather_backward, bench_metric, bench_model,
+                                      bench_teacher, bench_train_step, format_table, machine)
 
 
 def parse_args(argv=None):
@@ -56,6 +56,9 @@ def parse_args(argv=None):
     parser.add_argument('--contention', metavar='CONFIG',
                         help='training-step time on an idle machine and beside one busy '
                         'process, per OpenMP thread setting (one process per measurement)')
+    parser.add_argument('--contention-settings', nargs='+', default=None,
+                        choices=sorted(THREAD_SETTINGS),
+                        help='--contention: only these settings (default: all)')
     parser.add_argument('--batch-sizes', type=int, nargs='+', default=[1],
                         help='--model: batch sizes')
     parser.add_argument('--precisions', nargs='+', choices=['fp32', 'bf16'], default=['fp32'],
@@ -125,6 +128,7 @@ def main(argv=None):
         rows += bench_metric(args.metric, args.windows, args.repeats, args.cfg_options)
     if args.contention:  # --repeats = rounds; 3 steps each (a demo-size step takes seconds)
         rows += bench_contention(args.contention, steps=3, rounds=args.repeats,
+                                 settings=args.contention_settings,
                                  cfg_options=args.cfg_options)
     info = machine()
     print(f'machine: {info}')

@@ -5,7 +5,7 @@ writes one PNG per window: the 6 present-frame cameras (after image augmentation
 present boxes projected through the augmented intrinsics, and the BEV targets of every output
 frame (segmentation, instances coloured, flow arrows, centerness).
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 import os.path as osp

@@ -3,7 +3,7 @@
 ``python tools/create_data.py --data-root data/nuscenes --version v1.0-trainval``
 writes ``<data-root>/tgrip_infos_{train,val}.pkl`` (see tgrip/datasets/converters).
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import time
 

@@ -8,7 +8,7 @@ The work (sources, shards, the store's lock, the distributed steps) is
 continues where it stopped when the same command is rerun; a second pass on the same store while
 one runs is refused, naming the holder.
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 

@@ -16,7 +16,7 @@ data (default ``configs/demo/demo_baseline.py`` on ``data/demo``, made by ``make
 
 DEV defaults to the current accelerator (``torch.accelerator``); exits non-zero on a failure.
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os.path as osp
 import sys

@@ -17,7 +17,7 @@ model's: the semantic head never runs at inference.
 The config comes from ``--config`` or, by default, from the checkpoint's ``meta.cfg`` (written by
 the mmengine Runner).
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import copy
 import os

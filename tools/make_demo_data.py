@@ -7,7 +7,7 @@ Example::
 The result loads with the unmodified devkit: ``NuScenes('v1.0-mini', dataroot='data/demo')``.
 Works from any working directory.
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import sys
 

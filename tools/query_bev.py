@@ -10,7 +10,7 @@ predicted instances. A one-word prompt that names a class of the teacher ("bus")
 own prompt; other text is embedded as given. The checkpoint must have the semantic head (a
 stage-2 training checkpoint, not an exported one).
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 import os.path as osp

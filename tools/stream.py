@@ -15,7 +15,7 @@ image features of the past frames, and writes to ``DIR`` (default
 
 ``CKPT`` is a weights-only file (``tools/export.py``) or ``none`` (random initialisation).
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import json
 import os

@@ -3,7 +3,7 @@
 Same argument set as mmdet3d's ``tools/test.py``. ``--show-dir`` asks the visualisation hook
 (``default_hooks.visualization``) to write pictures of the predictions under the work dir.
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 import os.path as osp

@@ -4,7 +4,7 @@ Same argument set as mmdet3d's ``tools/train.py``; works from any directory (``t
 installed package; ``custom_imports=['projects.X']`` is looked up above the config file by
 :func:`tgrip.utils.load_config`) and on torch >= 2.6.
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 import os.path as osp

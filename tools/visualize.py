@@ -11,7 +11,7 @@ the train pipeline has the semantic-GT transform, the test windows get it too an
 target is drawn beside the prediction on the same PCA basis (``--no-target`` turns it off).
 Then one ``DIR/<scene>.gif`` per scene over its drawn windows.
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import os
 import sys

@@ -231,6 +231,31 @@ def test_every_parameter_gets_a_gradient_with_semantic_head_and_offsets():
     assert not dead, f'{len(dead)} trainable parameters without gradient: {dead}'
 
 
+def test_frozen_modules_get_no_gradient_and_keep_their_statistics():
+    frozen = ('backbone', 'neck', 'bev_encoder')
+    model = build(semantic_cfg(frozen_modules=frozen))
+    windows = [make_window(seed=i) for i in range(2)]
+    for i, w in enumerate(windows):
+        add_semantic_targets(w['data_samples'], TEACHER_DIM, seed=i)
+    stats = {k: v.clone() for k, v in model.backbone.state_dict().items()
+             if 'running_mean' in k}
+    assert stats
+    _train_step_grads(model, collate(windows))
+    for name in frozen:
+        part = getattr(model, name)
+        assert not part.training and all(not m.training for m in part.modules())
+        assert all(p.grad is None and not p.requires_grad for p in part.parameters())
+    assert model.training and model.temporal.training and model.head.training
+    assert model.semantic_head.training
+    for k, v in model.backbone.state_dict().items():
+        if k in stats:  # eval mode: batch norm used, did not update, its running statistics
+            torch.testing.assert_close(v, stats[k], rtol=0, atol=0)
+    dead = dead_parameters(model)  # everything else still learns
+    assert not dead, f'{len(dead)} trainable parameters without gradient: {dead}'
+    with pytest.raises(ValueError, match=r"model.frozen_modules names \['backbon'\]"):
+        build(semantic_cfg(frozen_modules=['backbon']))
+
+
 def test_semantic_targets_missing_or_mismatched_is_a_clear_error():
     model = build(semantic_cfg()).train()
     data = model.data_preprocessor(collate([make_window()]), True)

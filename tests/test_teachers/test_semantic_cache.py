@@ -1,4 +1,5 @@
 """tools/create_semantic_gt.py and the cache: content, resumability, atomicity, distributed."""
+import hashlib
 import json
 import os
 import os.path as osp
@@ -159,6 +160,38 @@ def test_other_build_settings_are_refused(tmp_path, cache_root, demo_dataroot):
     assert summary['status'] == 'built'
     m = SemanticCache(store_of(root)).manifest
     assert m['build']['min_visibility'] == 3 and m['build']['crop_mode'] == 'stretch'
+
+
+def test_moved_dataroot_keeps_its_cache(tmp_path, cache_root, demo_dataroot):
+    # the same infos bytes under another path (a symlinked dataroot) are the same build
+    tool = load_tool('create_semantic_gt')
+    root = tmp_path / 'cache'
+    os.makedirs(root)
+    shutil.copytree(store_of(cache_root), store_of(root))
+    before = result_bytes(store_of(root))
+    moved = tmp_path / 'elsewhere'
+    os.symlink(demo_dataroot, moved)
+    assert tool.main(tool_args(str(moved), str(root)))['status'] == 'complete'
+    assert result_bytes(store_of(root)) == before
+    # a store written while the key still held the infos' paths is the same build
+    manifest = osp.join(store_of(root), 'manifest.json')
+    with open(manifest) as f:
+        m = json.load(f)
+    header = {k: m[k] for k in ('format', 'identity', 'embed_dim', 'dtype', 'build', 'sources')}
+    m['key'] = hashlib.sha256((json.dumps(header, indent=1, sort_keys=True, ensure_ascii=True)
+                               + '\n').encode()).hexdigest()[:20]
+    with open(manifest, 'w') as f:
+        json.dump(m, f)
+    assert tool.main(tool_args(demo_dataroot, str(root)))['status'] == 'complete'
+    # other infos bytes are still another build
+    infos = osp.join(tmp_path, 'copy')
+    shutil.copytree(demo_dataroot, infos, symlinks=True)
+    pkl = osp.join(infos, 'tgrip_infos_val.pkl')
+    data = mmengine.load(pkl)
+    data['data_list'] = data['data_list'][:-1]
+    mmengine.dump(data, pkl)
+    with pytest.raises(TeacherMismatchError, match='sha256'):
+        tool.main(tool_args(infos, str(root)))
 
 
 def test_text_teacher_cache_needs_no_camera(tmp_path, demo_dataroot):

@@ -71,10 +71,11 @@ def test_contention_rows_measure_each_setting_in_its_own_process():
     from tgrip.utils.benchmarking import bench_contention, format_table
     config = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
     (row, ) = bench_contention(config, steps=1, warmup=0, rounds=1,
-                               settings=['1 thread, default wait'])
+                               settings=['1-thread'])
     assert row['threads_idle'] == row['threads_busy'] == 1
     assert row['idle_s'] > 0 and row['busy_s'] > 0
     assert row['busy_over_idle'] == pytest.approx(row['busy_s'] / row['idle_s'])
     assert '| contention | tgrip_tiny_train.py |' in format_table([row])
+    assert row['setting'].startswith('1 thread') and row['malloc_tuned'] is False
     with pytest.raises(ValueError, match='unknown thread settings'):
         bench_contention(config, settings=['8 threads'])

@@ -17,7 +17,7 @@ the baseline. ``tools/export.py`` writes a checkpoint without it and without the
 parts.
 """
 import copy
-from typing import Dict, List, Optional, Tuple, Union
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import torch
 from mmengine.logging import print_log
@@ -81,6 +81,10 @@ class TGRIP(BaseModel):
             carry teacher targets (``gt_semantic_index``, from ``LoadSemanticTargets``), so a
             test pipeline with targets gets the semantic metric and validation without them
             does not pay for the head.
+        frozen_modules (sequence of str): children kept fixed in training (e.g. ``('backbone',
+            'neck', 'bev_encoder')``): no gradients (``requires_grad=False``, so autograd does
+            not record their forward and skips their backward) and always in eval mode
+            (batch-norm statistics and dropout as at inference). Default: none.
         data_preprocessor (dict, optional): default ``BEVDataPreprocessor`` (ImageNet RGB).
         init_cfg (dict, optional): mmengine init config.
     """
@@ -97,6 +101,7 @@ class TGRIP(BaseModel):
                  loss_weighting: Optional[dict] = None,
                  postprocess: Optional[dict] = None,
                  test_cfg: Optional[dict] = None,
+                 frozen_modules: Sequence[str] = (),
                  data_preprocessor: Optional[Union[dict, nn.Module]] = None,
                  init_cfg: Optional[dict] = None) -> None:
         if data_preprocessor is None:
@@ -147,6 +152,26 @@ class TGRIP(BaseModel):
         if self.postprocess_cfg.get('nms_kernel', 0) is None:
             self.postprocess_cfg.setdefault('spatial_extent',
                                             float(max(abs(v) for v in self.bev_grid['xbound'][:2])))
+        self.frozen_modules = self._check_frozen(frozen_modules)
+        for name in self.frozen_modules:
+            getattr(self, name).requires_grad_(False)
+
+    def _check_frozen(self, names: Sequence[str]) -> Tuple[str, ...]:
+        if isinstance(names, str):
+            names = (names, )
+        parts = [n for n, m in self.named_children() if n != 'data_preprocessor']
+        unknown = [n for n in names if n not in parts]
+        if unknown:
+            raise ValueError(f'TGRIP: model.frozen_modules names {unknown}, which are not parts '
+                             f'of this model; parts: {parts}')
+        return tuple(names)
+
+    def train(self, mode: bool = True) -> 'TGRIP':
+        """As ``nn.Module.train``; the ``frozen_modules`` stay in eval mode."""
+        super().train(mode)
+        for name in self.frozen_modules:
+            getattr(self, name).eval()
+        return self
 
     # ------------------------------------------------------------------ forward
     # eval: run the backbone frame by frame (set by tgrip.apis.StreamingPredictor)

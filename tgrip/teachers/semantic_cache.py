@@ -5,7 +5,8 @@ Layout of one store (one per teacher, ``<semantic_cache.root>/<teacher slug>/``)
 (``tools/create_semantic_gt.py``)::
 
     manifest.json           the commit point: format, status, teacher identity, embed_dim, dtype,
-                            build parameters, the infos it was built from (path + sha256), the
+                            build parameters, the infos it was built from (sha256 + samples;
+                            the path for information: a moved dataroot keeps its cache), the
                             shards it merged, counts, and every data file's size and sha256
     embeddings.npy          (N, D) float16: one L2-normalised embedding per annotation, rows
                             grouped by sample in infos order

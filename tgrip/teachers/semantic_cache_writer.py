@@ -4,7 +4,8 @@ Life of a store (see :mod:`tgrip.teachers.semantic_cache` for the final layout):
 
 1. :meth:`SemanticCacheWriter.prepare` (one process, rank 0) writes ``manifest.json`` with
    ``status: building`` and the build *key*, a hash of everything that determines the content
-   (teacher identity, embed_dim, dtype, build parameters, the infos files' paths and sha256).
+   (teacher identity, embed_dim, dtype, build parameters, the infos files' sha256 and sample
+   counts; not their paths, so a moved or symlinked dataroot keeps its cache).
    A store that already holds another key is never mixed with this build: it is an error that
    names both (``overwrite=True`` wipes it).
 2. Any process writes finished shards with :meth:`write_shard` to ``shards/<id>.npz``: written
@@ -78,6 +79,17 @@ def _token_array(tokens: Sequence[str]) -> np.ndarray:
     return np.array([t.encode('ascii') for t in tokens])
 
 
+def _keyed(header: dict) -> dict:
+    """The part of a store header that decides its content: the infos' paths are left out (the
+    same bytes read from another folder give the same embeddings)."""
+    sources = header.get('sources')
+    if not isinstance(sources, dict):
+        return dict(header)
+    return dict(header, sources={split: {k: v for k, v in rec.items() if k != 'path'}
+                                 if isinstance(rec, dict) else rec
+                                 for split, rec in sources.items()})
+
+
 class SemanticCacheWriter:
     """Builds one store.
 
@@ -88,8 +100,8 @@ class SemanticCacheWriter:
         dtype (str): ``'float16'`` (default, the paper's ~1 GB) or ``'float32'``.
         build (dict): JSON-able build parameters (crop mode, min visibility, categories, shard
             size ...); part of the key.
-        sources (dict): ``split -> dict(path, sha256, samples)`` of the infos files; part of the
-            key.
+        sources (dict): ``split -> dict(path, sha256, samples)`` of the infos files; sha256 and
+            samples are part of the key, the path is recorded for information.
         teacher_cfg (dict, optional): the config dict, recorded for information.
     """
 
@@ -103,7 +115,7 @@ class SemanticCacheWriter:
         self.shard_dir = osp.join(self.store_dir, 'shards')
         self.header = dict(format=FORMAT, identity=str(identity), embed_dim=int(embed_dim),
                            dtype=dtype, build=dict(build or {}), sources=dict(sources or {}))
-        self.key = hashlib.sha256(_json_bytes(self.header)).hexdigest()[:20]
+        self.key = hashlib.sha256(_json_bytes(_keyed(self.header))).hexdigest()[:20]
         self.teacher_cfg = teacher_cfg
         self.np_dtype = _DTYPES[dtype]
 
@@ -122,7 +134,10 @@ class SemanticCacheWriter:
                                          'deleting it')
             shutil.rmtree(self.store_dir)
             existing = None
-        if existing is not None and existing.get('key') != self.key:
+        # stores written before the key left out the infos' paths carry the key of the whole
+        # header: the same build, if the paths are the same
+        legacy = hashlib.sha256(_json_bytes(self.header)).hexdigest()[:20]
+        if existing is not None and existing.get('key') not in (self.key, legacy):
             raise TeacherMismatchError(self._mismatch_message(existing))
         if existing is None and osp.isdir(self.store_dir):
             if any(not n.startswith(_TMP_PREFIX) for n in os.listdir(self.store_dir)):
@@ -140,10 +155,11 @@ class SemanticCacheWriter:
 
     def _mismatch_message(self, existing: dict) -> str:
         diffs = []
+        old, new = _keyed(existing), _keyed(self.header)
         for name in ('identity', 'embed_dim', 'dtype', 'build', 'sources', 'format'):
-            if existing.get(name) != self.header.get(name):
-                diffs.append(f'  {name}:\n    store : {existing.get(name)!r}\n    wanted: '
-                             f'{self.header.get(name)!r}')
+            if old.get(name) != new.get(name):
+                diffs.append(f'  {name}:\n    store : {old.get(name)!r}\n    wanted: '
+                             f'{new.get(name)!r}')
         return (f'the semantic cache at {self.store_dir} ({existing.get("status")}) was built '
                 'differently:\n' + '\n'.join(diffs) + '\nUse --overwrite to rebuild it, or '
                 'another semantic_cache.root.')

@@ -11,7 +11,7 @@ tensor ``max |ours - theirs| / std(theirs)`` and, as its last line, one flat JSO
 ``{"<tensor>": value, ...}`` (null = not produced). Exit status 1 if any value exceeds 1e-4 or is
 missing. The fixture must come from the same salt and phase (its JSON summary says which).
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import functools
 import json

@@ -16,7 +16,7 @@ be placed or a shape mismatch stops the conversion before anything is written.
 (e.g. the temporal self-attention and encoder layers 2-6); use the file as that config's
 ``load_from``.
 """
-import tgrip.openmp_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import json
 import sys

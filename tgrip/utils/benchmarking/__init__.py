@@ -2,7 +2,7 @@
 semantic teacher, the network, the post-processing + metric, and training beside a busy process
 (thread settings). Each ``bench_*`` returns rows
 (dicts) that :func:`format_table` prints; :func:`machine` names where they were taken."""
-from .contention import bench_contention
+from .contention import THREAD_SETTINGS, bench_contention
 from .data import bench_data
 from .metric import bench_metric
 from .model import bench_gather_backward, bench_model, bench_train_step
@@ -10,5 +10,5 @@ from .report import format_table, machine
 from .teacher import NUSCENES_TRAINVAL, bench_teacher, store_bytes
 
 __all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step',
-           'bench_gather_backward', 'bench_metric',
-           'bench_contention', 'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL']
+           'bench_gather_backward', 'bench_metric', 'bench_contention', 'THREAD_SETTINGS',
+           'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL']

@@ -14,23 +14,36 @@ import statistics
 import subprocess
 import sys
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 __all__ = ['THREAD_SETTINGS', 'bench_contention']
 
-#: name -> OpenMP environment of the measured process (the caller's OMP_* variables are not
-#: passed on, so each setting is exactly what it says)
-THREAD_SETTINGS: Dict[str, Dict[str, str]] = {
-    'all cores, OpenMP default wait': {},
-    'all cores, OMP_WAIT_POLICY=PASSIVE (the tools\' default)': {'OMP_WAIT_POLICY': 'PASSIVE'},
-    '1 thread, default wait': {'OMP_NUM_THREADS': '1'},
+#: name -> (what it is, environment of the measured process). The caller's OMP_* / GOMP_* /
+#: MALLOC_* / TGRIP_MALLOC_TUNING variables are not passed on, so each setting is exactly what it
+#: says; the measured process imports tgrip.process_env first, as the tools do.
+THREAD_SETTINGS: Dict[str, Tuple[str, Dict[str, str]]] = {
+    'default': ('all cores, OpenMP default wait, glibc malloc defaults (torch alone)',
+                {'TGRIP_MALLOC_TUNING': '0'}),
+    'passive': ('all cores, OMP_WAIT_POLICY=PASSIVE + raised malloc thresholds (the tools\' '
+                'default)', {'OMP_WAIT_POLICY': 'PASSIVE'}),
+    'passive-glibc-malloc': ('all cores, OMP_WAIT_POLICY=PASSIVE, glibc malloc defaults',
+                             {'OMP_WAIT_POLICY': 'PASSIVE', 'TGRIP_MALLOC_TUNING': '0'}),
+    '1-thread': ('1 thread, default wait, glibc malloc defaults',
+                 {'OMP_NUM_THREADS': '1', 'TGRIP_MALLOC_TUNING': '0'}),
+    # libgomp's spin before sleeping, in busy-wait iterations (its default: 300000)
+    'spin-10000': ('all cores, GOMP_SPINCOUNT=10000, glibc malloc defaults',
+                   {'GOMP_SPINCOUNT': '10000', 'TGRIP_MALLOC_TUNING': '0'}),
+    'spin-1000': ('all cores, GOMP_SPINCOUNT=1000, glibc malloc defaults',
+                  {'GOMP_SPINCOUNT': '1000', 'TGRIP_MALLOC_TUNING': '0'}),
 }
+_PASSED_ON = ('OMP_', 'GOMP_', 'MALLOC_', 'TGRIP_MALLOC_TUNING')
 
 _SPIN = 'import time\nend = time.time() + {seconds}\nwhile time.time() < end:\n    pass\n'
 
 
 def _worker(config: str, steps: int, warmup: int, cfg_options: Optional[dict]) -> dict:
     """Run in the measured process: median seconds per training step."""
+    from tgrip.process_env import MALLOC_TUNED  # as the tools: before torch allocates
     import torch
     from mmengine.registry import init_default_scope
 
@@ -54,7 +67,8 @@ def _worker(config: str, steps: int, warmup: int, cfg_options: Optional[dict]) -
         optim.step()
         if i >= warmup:
             times.append(time.perf_counter() - start)
-    return dict(s_per_step=statistics.median(times), threads=torch.get_num_threads())
+    return dict(s_per_step=statistics.median(times), threads=torch.get_num_threads(),
+                malloc_tuned=MALLOC_TUNED)
 
 
 def _measure(config, steps, warmup, cfg_options, env, busy: bool) -> dict:
@@ -65,7 +79,7 @@ def _measure(config, steps, warmup, cfg_options, env, busy: bool) -> dict:
     if busy:  # long enough for any measurement; killed when it ends
         spinner = subprocess.Popen([sys.executable, '-c', _SPIN.format(seconds=3600)])
     try:
-        base = {k: v for k, v in os.environ.items() if not k.startswith('OMP_')}
+        base = {k: v for k, v in os.environ.items() if not k.startswith(_PASSED_ON)}
         out = subprocess.run(cmd, env={**base, **env}, capture_output=True, text=True,
                              check=False)
     finally:
@@ -87,22 +101,25 @@ def bench_contention(config: str, steps: int = 5, warmup: int = 1, rounds: int =
     if unknown:
         raise ValueError(f'unknown thread settings {unknown}; known: {list(THREAD_SETTINGS)}')
     results = {(n, load): [] for n in names for load in ('idle', 'busy')}
-    threads = {}
+    threads, tuned = {}, {}
     for _ in range(rounds):
         for load in ('idle', 'busy'):
             for name in names:
-                r = _measure(config, steps, warmup, cfg_options, THREAD_SETTINGS[name],
+                r = _measure(config, steps, warmup, cfg_options, THREAD_SETTINGS[name][1],
                              load == 'busy')
                 results[(name, load)].append(r['s_per_step'])
                 threads[(name, load)] = r['threads']
+                tuned[name] = r['malloc_tuned']
     rows = []
     for name in names:
         idle = statistics.median(results[(name, 'idle')])
         busy = statistics.median(results[(name, 'busy')])
-        rows.append(dict(section='contention', config=os.path.basename(config), setting=name,
+        rows.append(dict(section='contention', config=os.path.basename(config),
+                         setting=THREAD_SETTINGS[name][0],
                          threads_idle=threads[(name, 'idle')],
                          threads_busy=threads[(name, 'busy')], idle_s=idle, busy_s=busy,
-                         busy_over_idle=busy / idle, rounds=rounds, steps=steps))
+                         busy_over_idle=busy / idle, malloc_tuned=tuned[name], rounds=rounds,
+                         steps=steps))
     return rows
 
 
