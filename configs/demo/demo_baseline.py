@@ -28,7 +28,11 @@ max_epochs = 6
 lr = 3e-3
 optim_wrapper = dict(optimizer=dict(lr=lr))
 param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
-train_cfg = dict(max_epochs=max_epochs, val_interval=3)
+# Validated once, at the end, and stage 2 starts from the last weights: the demo's validation
+# scene is also the scene it reports, so picking the best of several checkpoints on it would
+# select on the test data (session 5's demo did: epoch 3, VPQ 8.93 / IoU 34.10, over epoch 6,
+# 7.68 / 36.38). Checkpoints every 3 epochs are for --resume.
+train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
 default_hooks = dict(checkpoint=dict(interval=3))
 
-custom_hooks = [dict(type='StageCheckpointHook', filename='stage1.pth')]
+custom_hooks = [dict(type='StageCheckpointHook', filename='stage1.pth', source='last')]

@@ -168,3 +168,29 @@ def test_training_writes_weights_only_checkpoints_atomically(tmp_path):
         ckpt = safe_torch_load(str(work / name))
         assert ckpt['meta']['tgrip'] == dict(bev_grid=None, teacher=None, embed_dim=None)
     assert not [n for n in os.listdir(work) if '.tmp-' in n]
+
+
+def test_stage_checkpoint_hook_publishes_best_or_last(tmp_path):
+    """source='best' publishes the checkpoint CheckpointHook selected, source='last' the final
+    weights; both without the training-only semantic head."""
+    from mmengine.logging import MessageHub
+
+    from tgrip.engine.hooks.stage_checkpoint_hook import StageCheckpointHook
+    from tgrip.utils.checkpoint import atomic_torch_save, safe_torch_load
+    grid = dict(xbound=(-20.0, 20.0, 1.0), ybound=(-20.0, 20.0, 1.0), zbound=(-10.0, 10.0, 20.0))
+    model = _GridModel(grid)
+    earlier = {k: torch.full_like(v, 7.0) for k, v in model.state_dict().items()}
+    best = tmp_path / 'best_bev_vpq_epoch_3.pth'
+    atomic_torch_save(dict(meta={}, state_dict=earlier), str(best))
+    runner = _Runner(model, None, False)
+    runner.work_dir, runner.epoch, runner.iter = str(tmp_path), 6, 108
+    runner.experiment_name = 'stage_hook_test'
+    runner.message_hub = MessageHub.get_instance('stage_hook_test')
+    runner.message_hub.update_info('best_ckpt', str(best))
+    for source, want in (('best', earlier), ('last', model.state_dict())):
+        StageCheckpointHook(f'{source}.pth', source=source).after_train(runner)
+        saved = safe_torch_load(str(tmp_path / f'{source}.pth'))
+        assert set(saved['state_dict']) == {'encoder.weight', 'encoder.bias'}, source
+        for k, v in saved['state_dict'].items():
+            assert torch.equal(v, want[k]), (source, k)
+    assert not torch.equal(earlier['encoder.weight'], model.state_dict()['encoder.weight'])
