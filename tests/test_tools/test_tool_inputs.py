@@ -87,3 +87,66 @@ def test_process_env_raises_the_malloc_thresholds_unless_told_not_to():
     assert [runs[n][0] for n in runs] == ['True', 'False', 'False'], runs
     pages = (64 << 20) // 4096
     assert runs['off'][1] > pages // 2 and runs['tuned'][1] < pages // 10, runs
+
+
+@pytest.mark.parametrize('key,nearest', [
+    ('semantic_cahce.root', 'semantic_cache'),
+    ('semantic_cache.roott', 'semantic_cache.root'),
+    ('model.bakbone.out_indices', 'model.backbone'),
+    ('train_dataloader.dataset.pipline', 'train_dataloader.dataset.pipeline'),
+])
+def test_unknown_cfg_options_key_names_the_nearest(key, nearest):
+    with pytest.raises(UnknownConfigKeyError) as err:
+        load_config(DEMO_TGRIP, {key: 'x'})
+    assert f'"{key}"' in str(err.value) and f'did you mean "{nearest}"' in str(err.value)
+
+
+def test_valid_cfg_options_are_merged():
+    cfg = load_config(DEMO_TGRIP, {
+        'semantic_cache.root': 'elsewhere',  # existing key
+        'train_dataloader.dataset.indices': [0],  # new argument of a registered component
+        'train_pipeline.0.decode_scale': 0.25,  # list item by index
+        'work_dir': 'w',  # a Runner argument the config does not set
+        'default_hooks.visualization.semantic': True,
+    })
+    assert cfg.semantic_cache.root == 'elsewhere' and cfg.work_dir == 'w'
+    assert cfg.train_dataloader.dataset.indices == [0]
+    with pytest.raises(UnknownConfigKeyError, match='list of'):
+        load_config(DEMO_TGRIP, {'train_pipeline.40.type': 'X'})
+    with pytest.raises(UnknownConfigKeyError):  # through the tools too
+        load_tool('train').build_cfg(load_tool('train').parse_args(
+            [TOY, '--cfg-options', 'optim_wraper.optimizer.lr=1']))
+
+
+def test_resume_auto_with_only_broken_checkpoints_says_so(tmp_path):
+    work = tmp_path / 'work'
+    work.mkdir()
+    (work / 'iter_2.pth').write_bytes(b'PK\x03\x04' + b'\0' * 100)  # cut off while written
+    train = load_tool('train')
+    with pytest.raises(CheckpointReadError) as err:
+        train.build_cfg(train.parse_args([TOY, '--work-dir', str(work), '--resume']))
+    assert 'iter_2.pth' in str(err.value) and 'none can be read' in str(err.value)
+
+
+def test_visualize_keeps_data_named_files_inside_out_dir(tmp_path, demo_dataroot):
+    """A scene called ../../x and a token with slashes write inside --out-dir only."""
+    with open(osp.join(demo_dataroot, 'tgrip_infos_val.pkl'), 'rb') as f:
+        infos = pickle.load(f)
+    for sample in infos['data_list']:
+        sample['scene_name'] = '../../x'
+        sample['token'] = '../' + sample['token']
+    ann = tmp_path / 'infos_evil.pkl'
+    with open(ann, 'wb') as f:
+        pickle.dump(infos, f)
+    out = tmp_path / 'a' / 'b' / 'pics'
+    written = load_tool('visualize').main(
+        [TINY, 'none', '--out-dir', str(out), '--indices', '0', '--cfg-options',
+         f'test_dataloader.dataset.data_root={demo_dataroot}',
+         f'test_dataloader.dataset.ann_file={ann}'])
+    assert len(written) == 2  # one PNG, one GIF
+    for path in written:
+        real = osp.realpath(path)
+        assert osp.dirname(real) == osp.realpath(out), path
+        assert os.path.isfile(real)
+    assert sorted(os.listdir(tmp_path)) == ['a', 'infos_evil.pkl']
+    assert sorted(os.listdir(tmp_path / 'a')) == ['b']
