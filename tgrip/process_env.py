@@ -9,8 +9,10 @@ when its library is loaded.
    training step pays for it. ``OMP_WAIT_POLICY=PASSIVE`` makes waiting threads sleep at once.
    Measured with ``tools/benchmark.py --contention`` (2-core Intel Xeon 2.0 GHz, numbers in the
    README): beside one other busy job, a demo-size training step with 2 threads took 4.7x its
-   idle time with the default policy and 1.4x with PASSIVE, which costs 7 % on an idle machine
-   (a shorter libgomp spin, GOMP_SPINCOUNT=10000 or 1000, was slower than PASSIVE idle and busy).
+   idle time with the default policy and 1.3-1.4x with PASSIVE. Alone, PASSIVE with glibc's
+   malloc defaults cost 7-23 % (two runs); with the raised malloc thresholds of item 2 the idle
+   step is as fast as torch's default (2.77 vs 2.77-2.80 s). A shorter libgomp spin
+   (GOMP_SPINCOUNT=10000 or 1000) was slower than PASSIVE idle and busy.
    A value set in the environment is kept.
 
 2. malloc thresholds (glibc only). glibc serves a block above its mmap threshold (dynamic, at

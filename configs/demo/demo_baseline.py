@@ -10,9 +10,9 @@
 # PredFormer / pyramid model -> Kendall-weighted losses -> OneCycle AdamW with clipping ->
 # post-processing -> pooled IoU / VPQ -> best checkpoint by bev/vpq -> the published stage1.pth
 # that stage 2 (demo_tgrip.py) loads.
-# What it cannot show: paper-level numbers. 3 training scenes (18 windows), a randomly
+# What it cannot show: paper-level numbers. 6 training scenes (36 windows), a randomly
 # initialised 5 M-parameter network, 80x80 cells of 1 m and 108 iterations give an IoU of
-# roughly 0.3 and a VPQ of a few percent on the held-out scene; the paper trains 152 M parameters
+# roughly 0.3-0.4 and a VPQ of a few percent on the held-out scene; the paper trains 152 M parameters
 # for 70 epochs of nuScenes on GPUs. The BEV rigid augmentation is left out here: with so few
 # iterations it only slows learning (measured: IoU 0.11 with it vs 0.35 without, at ~250 its).
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
@@ -21,18 +21,18 @@ _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py'
 train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'BEVRigidAug']
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 
-# 6 epochs of 18 windows at batch 1 = 108 iterations, max lr 3e-3 (schedule shape: demo_cpu.py;
-# 12 epochs until the demo got its pretrained teacher, halved so that a CPU 3x slower than the
-# 2-core reference machine still runs `make demo` in about 10 minutes).
-max_epochs = 6
+# 3 epochs of 36 windows at batch 1 = 108 iterations, max lr 3e-3 (schedule shape: demo_cpu.py).
+# Until 2026-12-20 the demo had 3 training scenes and ran 6 epochs of 18 windows: the same
+# iterations over twice the scenes raised the stage-2 held-out top-1 (README, "Semantic metrics").
+max_epochs = 3
 lr = 3e-3
 optim_wrapper = dict(optimizer=dict(lr=lr))
 param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
 # Validated once, at the end, and stage 2 starts from the last weights: the demo's validation
 # scene is also the scene it reports, so picking the best of several checkpoints on it would
 # select on the test data (session 5's demo did: epoch 3, VPQ 8.93 / IoU 34.10, over epoch 6,
-# 7.68 / 36.38). Checkpoints every 3 epochs are for --resume.
+# 7.68 / 36.38). A checkpoint every epoch (about 2 minutes) is for --resume.
 train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
-default_hooks = dict(checkpoint=dict(interval=3))
+default_hooks = dict(checkpoint=dict(interval=1))
 
 custom_hooks = [dict(type='StageCheckpointHook', filename='stage1.pth', source='last')]

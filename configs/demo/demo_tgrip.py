@@ -69,16 +69,17 @@ test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric',
 # keeps the paramwise lr_mult through the OneCycle schedule (mmengine's OneCycleLR gives every
 # group one peak). Measured on the held-out scene: the whole network at 3e-3 fits the head but
 # drifts the trunk (top-1 49 %, truck 0 %); the trunk at 3e-4 keeps stage 1's class separation
-# (top-1 54 %, truck 88 %, bus 73 %). 8 epochs = 144 iterations, validated once at the end (so
-# the best-VPQ checkpoint is the trained head).
-max_epochs = 8
+# (top-1 54 %, truck 88 %, bus 73 %). 4 epochs of 36 windows = 144 iterations, validated once at
+# the end (so the best-VPQ checkpoint is the trained head); 3 epochs (108 iterations) gave the
+# same top-1 but trucks below chance (8 %; README, "Semantic metrics").
+max_epochs = 4
 lr = 3e-4
 optim_wrapper = dict(optimizer=dict(lr=lr), paramwise_cfg=dict(custom_keys={
     'semantic_head': dict(lr_mult=10.0), 'loss_weighting': dict(lr_mult=10.0)}))
 param_scheduler = [dict(_base_.one_cycle, type='ParamwiseOneCycleLR', eta_max=lr,
                         end=max_epochs)]
 train_cfg = dict(max_epochs=max_epochs, val_interval=max_epochs)
-default_hooks = dict(checkpoint=dict(interval=4))
+default_hooks = dict(checkpoint=dict(interval=1))
 
 stage1_config = 'configs/demo/demo_baseline.py'
 load_from = 'work_dirs/demo_baseline/stage1.pth'
