@@ -1,7 +1,8 @@
 # The demo's schedule and logging, shared by both demo stages: the paper's schedule shape
 # (./onecycle_70e.py: AdamW, OneCycle from max/3 with 5 % warm-up and linear decay to max/60,
-# clip 5) at a CPU scale, with the runtime's logging and checkpoints sized for epochs of 36
-# windows at batch 1 (6 training scenes of 12 keyframes). Each stage sets its length, peak lr and intervals:
+# clip 5) at a CPU scale: a log line every 18 iterations (twice per epoch of the demo's 36
+# training windows at batch 1) and one kept checkpoint. Each stage sets its length, peak lr and
+# intervals:
 #     max_epochs, lr = N, LR
 #     optim_wrapper = dict(optimizer=dict(lr=lr))
 #     param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]
