@@ -13,8 +13,9 @@
 # What it cannot show: paper-level numbers. 6 training scenes (36 windows), a randomly
 # initialised 5 M-parameter network, 80x80 cells of 1 m and 108 iterations give an IoU of
 # roughly 0.3-0.4 and a VPQ of a few percent on the held-out scene; the paper trains 152 M
-# parameters for 70 epochs of nuScenes on GPUs. The BEV rigid augmentation is left out here: with so few
-# iterations it only slows learning (measured: IoU 0.11 with it vs 0.35 without, at ~250 its).
+# parameters for 70 epochs of nuScenes on GPUs. The BEV rigid augmentation is left out here:
+# with so few iterations it only slows learning (measured: IoU 0.11 with it vs 0.35 without, at
+# ~250 its).
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
           '../_base_/schedules/demo_cpu.py']
 
