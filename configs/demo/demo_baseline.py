@@ -6,17 +6,17 @@
 #     python tools/test.py configs/demo/demo_baseline.py work_dirs/demo_baseline/stage1.pth
 #
 # What it shows: the whole stack runs end to end on nuScenes-format data: devkit -> infos ->
-# windows -> images, augmentation and BEV targets -> tiny EfficientViT-b0 / BEVFormer /
-# PredFormer / pyramid model -> Kendall-weighted losses -> OneCycle AdamW with clipping ->
-# post-processing -> pooled IoU / VPQ -> best checkpoint by bev/vpq -> the published stage1.pth
-# that stage 2 (demo_tgrip.py) loads.
+# windows -> images, augmentation and BEV targets -> tiny EfficientViT-b0 / BEVFormer (one
+# 32-channel attention head: _base_/models/tgrip_demo.py) / PredFormer / pyramid model ->
+# Kendall-weighted losses -> OneCycle AdamW with clipping -> post-processing -> pooled IoU / VPQ
+# -> best checkpoint by bev/vpq -> the published stage1.pth that stage 2 (demo_tgrip.py) loads.
 # What it cannot show: paper-level numbers. 6 training scenes (36 windows), a randomly
 # initialised 5 M-parameter network, 80x80 cells of 1 m and 108 iterations give an IoU of
 # roughly 0.3-0.4 and a VPQ of a few percent on the held-out scene; the paper trains 152 M
 # parameters for 70 epochs of nuScenes on GPUs. The BEV rigid augmentation is left out here:
 # with so few iterations it only slows learning (measured: IoU 0.11 with it vs 0.35 without, at
 # ~250 its).
-_base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
+_base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_demo.py',
           '../_base_/schedules/demo_cpu.py']
 
 train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'BEVRigidAug']

@@ -22,7 +22,7 @@
 # trucks?"). What it cannot show: the paper's gain from semantic supervision on IoU / VPQ (tiny
 # synthetic data, 144 stage-2 iterations: a change against stage 1 is mostly noise); the class
 # cue here can only come from what the BEV features carry (footprint size and shape).
-_base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_tiny.py',
+_base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_demo.py',
           '../_base_/schedules/demo_cpu.py', '../_base_/teachers/minilm_l6.py']
 semantic_cache = dict(root='data/demo/semantic_cache')
 
