@@ -4,8 +4,8 @@
 # sample point and query, so 1 head of 32 is also a quarter of the rows of 4 heads of 8.
 # Measured on `make demo`'s data (AMD EPYC, 2 cores, idle, 2026-12-21; README "Semantic
 # metrics"): training step 1.3 s instead of 1.75 s. The accuracy moves within the seed spread:
-# stage-2 held-out top-1 63.9 / 55.9 % (seeds 0 / 1) against 58.1 % (4 heads, seed 0), bev/iou
-# 39.6 / 40.8 against 44.3, bev/vpq 5.2 / 11.1 against 6.0.
+# stage-2 held-out top-1 63.9 / 55.9 % (seeds 0 / 1) against 58.1 / 58.4 % with 4 heads,
+# bev/iou 39.6 / 40.8 against 44.3 / 40.2, bev/vpq 5.2 / 11.1 against 6.0 / 6.8.
 _base_ = ['./tgrip_tiny.py']
 
 model = dict(bev_encoder=dict(num_heads=1))
