@@ -11,7 +11,7 @@
 # Kendall-weighted losses -> OneCycle AdamW with clipping -> post-processing -> pooled IoU / VPQ
 # -> best checkpoint by bev/vpq -> the published stage1.pth that stage 2 (demo_tgrip.py) loads.
 # What it cannot show: paper-level numbers. 6 training scenes (36 windows), a randomly
-# initialised 5 M-parameter network, 80x80 cells of 1 m and 108 iterations give an IoU of
+# initialised 2.4 M-parameter network, 80x80 cells of 1 m and 108 iterations give an IoU of
 # roughly 0.3-0.4 and a VPQ of a few percent on the held-out scene; the paper trains 152 M
 # parameters for 70 epochs of nuScenes on GPUs. The BEV rigid augmentation is left out here:
 # with so few iterations it only slows learning (measured: IoU 0.11 with it vs 0.35 without, at
