@@ -25,6 +25,15 @@
 _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_demo.py',
           '../_base_/schedules/demo_cpu.py', '../_base_/teachers/minilm_l6.py']
 semantic_cache = dict(root='data/demo/semantic_cache')
+# center=0.5: every teacher embedding, targets and queries alike, loses half of the mean of the
+# class prompts' embeddings (SentenceTextTeacher), so the targets of two classes are less alike
+# (mean cosine between the 9 prompts 0.10 instead of 0.43; car / police car 0.52 instead of 0.71)
+# and the cosine loss has a reason to tell them apart. Measured on the held-out scene (README,
+# "Semantic metrics", session 9; stage 2 from 2 stage-1 checkpoints, 4 runs each): top-1
+# 61.3-66.3 % with it, 55.9-65.3 % without; from the weaker stage 1, 61.3 vs 55.9 %
+# (construction 45 vs 0 %, truck 100 vs 59 %). Synonyms keep their nearest prompt ("a lorry" ->
+# "a truck"); with center=1 they do not ("a lorry" -> "an ambulance").
+semantic_teacher = dict(center=0.5)
 
 # the semantic head's width and the transform's teacher / cache follow `semantic_teacher` and
 # `semantic_cache` (late-bound by the tools: tgrip/utils/semantic_refs.py)
@@ -59,8 +68,8 @@ test_pipeline = [
 ]
 test_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 # BEVSemanticMetric (keys sem/*): nearest class prompt per vehicle cell, and the IoU of the cells
-# whose cosine to a prompt is above the teacher's semantic_iou_threshold (0.7: the demo prompts'
-# embeddings have cosines 0.23-0.62 with each other, car / police car 0.71); teacher / cache
+# whose cosine to a prompt is above the teacher's semantic_iou_threshold (0.7: the centred demo
+# prompts have cosines -0.17-0.52 with each other, car / police car the highest); teacher / cache
 # filled in by the tools as for LoadSemanticTargets.
 test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=None)]
 

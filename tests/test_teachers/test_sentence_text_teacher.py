@@ -100,3 +100,34 @@ def test_the_demo_config_names_it():
     assert cfg.semantic_teacher.type == 'SentenceTextTeacher'
     assert cfg.model.semantic_head.out_channels == 384
     assert describe_teacher(cfg.semantic_teacher.to_dict())['embed_dim'] == 384
+
+
+def test_center_removes_the_prompts_common_part(minilm):
+    """center=c maps every embedding to normalize(e - c * mean of the unique class prompts):
+    the class prompts become less alike, queries go through the same map, 0 is the plain
+    encoder."""
+    half = SentenceTextTeacher(PKG, device='cpu', center=0.5)
+    unique = sorted(set(minilm.prompts.values()))
+    raw = minilm.encode_texts(unique)
+    offset = 0.5 * raw.mean(0)
+    expected = torch.nn.functional.normalize(raw - offset, dim=-1)
+    assert torch.allclose(half.encode_texts(unique), expected, atol=1e-6)
+    query = half.encode_texts(['a lorry'])
+    assert torch.allclose(query, torch.nn.functional.normalize(
+        minilm.encode_texts(['a lorry']) - offset, dim=-1), atol=1e-6)
+    assert torch.allclose(query.norm(dim=-1), torch.ones(1), atol=1e-6)
+
+    off_diag = ~torch.eye(len(unique), dtype=torch.bool)
+    raw_mean = float((raw @ raw.T)[off_diag].mean())
+    half_emb = half.encode_texts(unique)
+    half_mean = float((half_emb @ half_emb.T)[off_diag].mean())
+    assert half_mean < raw_mean - 0.2, (raw_mean, half_mean)
+    # synonyms still find their class in the centred space
+    assert _nearest(half, 'an automobile')[0] == 'vehicle.car'
+    assert _nearest(half, 'a lorry')[0] == 'vehicle.truck'
+    # the cache keeps centred and plain targets apart
+    assert half.identity != minilm.identity and half.slug != minilm.slug
+    assert describe_teacher(dict(MINILM, center=0.0))['slug'] == minilm.slug
+    for bad in (-0.1, 1.5, 'half', True):
+        with pytest.raises(ValueError, match='center must be a number in'):
+            describe_teacher(dict(MINILM, center=bad))

@@ -36,6 +36,22 @@ def test_model_and_metric_sections(tmp_path, capsys):
     assert saved['machine']['torch_threads'] == 1 and len(saved['rows']) == len(rows)
 
 
+def test_winograd_rows_time_a_converted_copy_and_report_its_error(tmp_path, capsys):
+    tool = load_tool('benchmark')
+    rows = tool.main(['--model', DEMO_TGRIP, '--modes', 'network', 'streaming', '--winograd',
+                      '--repeats', '1', '--warmup', '0', '--threads', '1', '--cfg-options',
+                      f'test_dataloader.dataset.data_root={tmp_path}/'])
+    timed = [(r['variant'], r['mode']) for r in rows if r['mode'] in ('network', 'streaming')]
+    assert timed == [('eager', 'network'), ('eager', 'streaming'), ('winograd', 'network'),
+                     ('winograd', 'streaming')]
+    fast = [r for r in rows if r.get('variant') == 'winograd' and r['mode'] == 'network'][0]
+    errors = fast['max_diff_over_std']
+    assert set(errors) >= {'segmentation', 'flow', 'centerness'}
+    # a different kernel (not 0) within float error (the demo net's neck and heads convert)
+    assert all(0 < e < 1e-4 for e in errors.values()), errors
+    assert 'winograd' in capsys.readouterr().out
+
+
 def test_train_step_rows_with_and_without_checkpointing(tmp_path):
     from tgrip.utils.benchmarking import bench_train_step, format_table
     rows = bench_train_step(DEMO_TGRIP, {'test_dataloader.dataset.data_root': f'{tmp_path}/'},

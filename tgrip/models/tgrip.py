@@ -28,6 +28,7 @@ from tgrip.geometry.bev_grid import bev_grid_size
 from tgrip.registry import MODELS
 from tgrip.structures import BEVDataSample
 from .utils import ego_motion_vectors, predict_instances
+from .layers.winograd_conv2d import use_winograd_convs
 
 __all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES']
 
@@ -80,7 +81,10 @@ class TGRIP(BaseModel):
             training-only); ``semantic='auto'`` runs it for the batches whose data samples
             carry teacher targets (``gt_semantic_index``, from ``LoadSemanticTargets``), so a
             test pipeline with targets gets the semantic metric and validation without them
-            does not pay for the head.
+            does not pay for the head. ``winograd=True`` runs the 3x3 convolutions of CPU
+            float32 inference through NNPACK's Winograd kernels
+            (:class:`tgrip.models.layers.WinogradConv2d`: equal within float error, faster on
+            CPUs without AVX-512; training, GPUs and bf16 keep the ordinary convolution).
         frozen_modules (sequence of str): children kept fixed in training (e.g. ``('backbone',
             'neck', 'bev_encoder')``): no gradients (``requires_grad=False``, so autograd does
             not record their forward and skips their backward) and always in eval mode
@@ -155,6 +159,11 @@ class TGRIP(BaseModel):
         self.frozen_modules = self._check_frozen(frozen_modules)
         for name in self.frozen_modules:
             getattr(self, name).requires_grad_(False)
+        winograd = self.test_cfg.get('winograd', False)
+        if not isinstance(winograd, bool):
+            raise ValueError(f'TGRIP: test_cfg.winograd must be True or False, got {winograd!r}')
+        if winograd:
+            use_winograd_convs(self)
 
     def _check_frozen(self, names: Sequence[str]) -> Tuple[str, ...]:
         if isinstance(names, str):

@@ -114,6 +114,13 @@ class SentenceTextTeacher(BaseSemanticTeacher):
             Part of the identity.
         embed_dim (int, optional): the width the config expects; checked against the model's
             ``hidden_size`` when the files are local (required for a hub name).
+        center (float): in [0, 1]. Every embedding (targets and queries alike) becomes
+            ``normalize(e - center * m)``, ``m`` the mean of the unique class-prompt embeddings.
+            The encoder's vehicle prompts share a large common part (all-MiniLM-L6-v2: mean
+            cosine 0.43 between the noun prompts, car / police car 0.71); removing part of it
+            leaves the cosine loss a target that differs more between classes. It is one fixed
+            affine map of the space, so any query text is compared in the same space. 0 (the
+            default) is the plain encoder. Part of the identity.
         max_length (int): token limit of a prompt (all-MiniLM-L6-v2 was trained with 256).
         precision (str): 'fp32' | 'fp16' | 'bf16' (half precisions are for GPUs).
         device (str, optional): default: the available accelerator (mmengine), else the CPU.
@@ -130,11 +137,12 @@ class SentenceTextTeacher(BaseSemanticTeacher):
                  embed_dim: Optional[int] = None,
                  max_length: int = 256,
                  precision: str = 'fp32',
-                 device: Optional[str] = None):
+                 device: Optional[str] = None,
+                 center: float = 0.0):
         super().__init__()
         self._described = self.describe(model_path=model_path, prompts=prompts,
                                          embed_dim=embed_dim, max_length=max_length,
-                                         precision=precision, device=device)
+                                         precision=precision, device=device, center=center)
         if precision not in _PRECISIONS:
             raise ValueError(f'SentenceTextTeacher: precision must be one of {_PRECISIONS}, got '
                              f'{precision!r}')
@@ -152,12 +160,24 @@ class SentenceTextTeacher(BaseSemanticTeacher):
         self.model.eval()
         self.model.requires_grad_(False)
         self.eval()
+        self.center = float(center)
+        # (D,) the part every embedding loses: center x the mean of the unique class prompts
+        self._offset = None
+        if self.center:
+            unique = sorted(set(self.prompts.values()))
+            self._offset = self.center * self._encode_raw(unique).mean(0)
 
     # -- identity (no weights read) ---------------------------------------------------------
     @classmethod
     def describe(cls, model_path: str = None, prompts: Optional[Mapping[str, str]] = None,
                  embed_dim: Optional[int] = None, max_length: int = 256,
-                 precision: str = 'fp32', device: Optional[str] = None) -> dict:
+                 precision: str = 'fp32', device: Optional[str] = None,
+                 center: float = 0.0) -> dict:
+        if isinstance(center, bool) or not isinstance(center, (int, float)) \
+                or not 0.0 <= float(center) <= 1.0:
+            raise ValueError(f'SentenceTextTeacher: center must be a number in [0, 1], got '
+                             f'{center!r}')
+        center = float(center)
         spec = resolve_model_path(model_path)
         width = None
         digest = 'hub'
@@ -176,10 +196,12 @@ class SentenceTextTeacher(BaseSemanticTeacher):
         resolved = resolve_prompts(prompts if prompts is not None else NOUN_PROMPTS)
         identity = (f'SentenceTextTeacher(model={spec["label"]}, weights={digest}, '
                     f'pooling=mean+l2, max_length={int(max_length)}, '
-                    f'prompts={prompts_hash(resolved)})')
+                    f'prompts={prompts_hash(resolved)}'
+                    + (f', center={center:g}' if center else '') + ')')
         name = spec['label'].replace(_PKG, '').replace('dir:', '')
         slug = teacher_slug(cls.KIND, name, digest,
-                            '' if resolved == NOUN_PROMPTS else f'prompts-{prompts_hash(resolved)}')
+                            '' if resolved == NOUN_PROMPTS else f'prompts-{prompts_hash(resolved)}',
+                            f'center-{center:g}' if center else '')
         return dict(identity=identity, embed_dim=int(width), slug=slug, spec=spec)
 
     # -- building ---------------------------------------------------------------------------
@@ -210,7 +232,16 @@ class SentenceTextTeacher(BaseSemanticTeacher):
 
     @torch.no_grad()
     def encode_texts(self, texts: Sequence[str]) -> Tensor:
-        """N strings -> (N, D) float32 unit vectors (mean over the real tokens, then L2)."""
+        """N strings -> (N, D) float32 unit vectors (mean over the real tokens, then L2; with
+        ``center``, then minus the prompts' common part and L2 again)."""
+        emb = self._encode_raw(texts)
+        if self._offset is None or not len(emb):
+            return emb
+        return F.normalize(emb - self._offset.to(emb.device), dim=-1)
+
+    @torch.no_grad()
+    def _encode_raw(self, texts: Sequence[str]) -> Tensor:
+        """The plain encoder: (N, D) float32 unit vectors."""
         texts = [str(t) for t in texts]
         if not texts:
             return torch.zeros((0, self.embed_dim))

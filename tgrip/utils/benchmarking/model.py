@@ -133,7 +133,8 @@ def streaming_step(model, inputs):
 
 def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                 cfg_options=None, device=None, streaming: bool = True,
-                compiled: bool = False, modes=None, reference: bool = False) -> list:
+                compiled: bool = False, modes=None, reference: bool = False,
+                winograd: bool = False) -> list:
     """Parameters, latency and peak memory of the config's model.
 
     Timed modes: ``network`` (full-window forward, no semantic head), ``streaming`` (one
@@ -143,8 +144,10 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     pass, run alone. ``compiled`` adds the same rows with :func:`compile_model` applied;
     ``modes`` (e.g. ``('network', 'streaming')``) keeps only those timed modes; ``reference``
     adds the rows of the same model with the per-level reference deformable attention
-    (:func:`tgrip.models.layers.ms_deform_attn.reference_attention`). Every ratio is to the
-    eager ``network`` row of the same precision.
+    (:func:`tgrip.models.layers.ms_deform_attn.reference_attention`); ``winograd`` adds the rows
+    of a copy with its 3x3 convolutions on NNPACK's Winograd kernels
+    (:func:`tgrip.models.layers.use_winograd_convs`, what ``test_cfg.winograd=True`` does).
+    Every ratio is to the eager ``network`` row of the same precision.
     """
     import contextlib
 
@@ -180,6 +183,11 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     variants = [('eager', model, contextlib.nullcontext)]
     if reference:
         variants.append(('reference attention', model, reference_attention))
+    if winograd:
+        from tgrip.models.layers import use_winograd_convs
+        fast = copy.deepcopy(model)
+        use_winograd_convs(fast)
+        variants.append(('winograd', fast, contextlib.nullcontext))
     if compiled:
         variants.append(('compiled', compile_model(copy.deepcopy(model)),
                          contextlib.nullcontext))
@@ -207,6 +215,7 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                     modes_v = [(m, fn) for m, fn in modes_v if m in selected or m == 'network']
                 runs += [(variant, m, fn, vctx) for m, fn in modes_v]
             peaks, times = {}, {(v, m): [] for v, m, _, _ in runs}
+            outputs = {}  # variant -> its network outputs
             with torch.no_grad(), ctx():
                 for variant, mode, fn, vctx in runs:  # warm-up, alone: peak memory of each
                     if acc is not None:
@@ -217,8 +226,10 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                         rss0, rss_kind = _cpu_peak_start()
                     with vctx():
                         for _ in range(max(warmup, 1)):
-                            fn()
+                            out = fn()
                             sync()
+                    if mode == 'network':  # kept to compare the variants with eager
+                        outputs[variant] = {k: v.detach().float().cpu() for k, v in out.items()}
                     if acc is not None:
                         peaks[variant, mode] = (
                             (acc.max_memory_allocated(dev) - base) / 2**20,
@@ -237,6 +248,13 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
             full = statistics.median(times['eager', 'network'])
             for variant, mode, _, _ in runs:
                 median = statistics.median(times[variant, mode])
+                extra = {}
+                if mode == 'network' and variant != 'eager':
+                    # the variant's error: max |output - eager output| / std(eager output)
+                    extra['max_diff_over_std'] = {
+                        k: float((v - outputs['eager'][k]).abs().max() /
+                                 outputs['eager'][k].std().clamp_min(1e-12))
+                        for k, v in outputs[variant].items()}
                 rows.append(dict(section='model', config=name, mode=mode, batch_size=bs,
                                  precision=precision, variant=variant, device=dev.type,
                                  inputs=source, img_shape=img_shape, latency_ms=median,
@@ -244,7 +262,7 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                                  warmup=warmup, peak_mib=peaks[variant, mode][0],
                                  memory=peaks[variant, mode][1],
                                  ratio_to_network=median / full,
-                                 times_ms=times[variant, mode]))
+                                 times_ms=times[variant, mode], **extra))
     return rows
 
 

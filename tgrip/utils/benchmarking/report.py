@@ -66,6 +66,10 @@ def format_table(rows) -> str:
                 f', {r["ratio_to_network"]:.2f}x network'
             what = 'streaming (per frame, window full)' if r['mode'] == 'streaming' \
                 else r['mode']
+            if 'max_diff_over_std' in r:  # a variant's outputs against eager's
+                ratio += ', outputs within ' + ' / '.join(
+                    f'{k} {v:.1e}' for k, v in r['max_diff_over_std'].items()) + \
+                    ' of std (max |diff| / std)'
             lines.append(f'| model | {r["config"]} | {what}, batch {r["batch_size"]}, '
                          f'{r["precision"]}{variant}, {r["device"]}, imgs {shape}, median of '
                          f'{r["repeats"]} interleaved after {r["warmup"]} warm-up | '

@@ -1,0 +1,139 @@
+"""WinogradConv2d: NNPACK's Winograd 3x3 convolution at CPU inference, the ordinary one elsewhere.
+
+The fast path must equal the reference (oneDNN) convolution within float error, leave training
+bit-for-bit alone, convert only the layers it can run, and give a whole model's predictions
+within a stated tolerance.
+"""
+import copy
+
+import pytest
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from tests.fixtures.bev_batch import collate, make_window, tiny_model_cfg
+from tgrip.models.layers import winograd_conv2d
+from tgrip.models.layers.winograd_conv2d import (WinogradConv2d, nnpack_available,
+                                                 use_winograd_convs, winograd_eligible)
+
+from tgrip.registry import MODELS
+
+
+
+def test_nnpack_is_available_here():
+    # NNPACK is part of the PyTorch wheels this project installs (x86-64 with AVX2, ARM)
+    assert nnpack_available()
+
+
+def _rel_err(out, ref):
+    """Largest absolute difference over the reference's standard deviation."""
+    out, ref = out.detach().double(), ref.detach().double()
+    return float((out - ref).abs().max() / ref.std())
+
+
+@pytest.mark.parametrize('bias', [True, False])
+def test_one_layer_equals_the_double_precision_convolution(bias):
+    torch.manual_seed(0)
+    conv = nn.Conv2d(48, 40, 3, padding=1, bias=bias)
+    x = torch.randn(2, 48, 37, 53)  # odd sizes: partial Winograd tiles at the borders
+    ref64 = F.conv2d(x.double(), conv.weight.double(),
+                     None if conv.bias is None else conv.bias.double(), padding=1)
+    with torch.no_grad():
+        plain = conv(x)
+    fast = copy.deepcopy(conv)
+    assert use_winograd_convs(fast) == 1 and type(fast) is WinogradConv2d
+    with torch.no_grad():
+        out = fast(x)
+    assert out.shape == plain.shape
+    # Winograd's error is of the order of oneDNN's own (both float32)
+    assert _rel_err(out, ref64) < 2e-4
+    assert _rel_err(plain, ref64) < 2e-4
+    assert not torch.equal(out, plain)  # it really took the other kernel
+    # padding 0 too
+    fast.padding = (0, 0)
+    with torch.no_grad():
+        out0 = fast(x)
+    assert out0.shape == (2, 40, 35, 51)
+    assert _rel_err(out0, F.conv2d(x, conv.weight, conv.bias)) < 2e-4
+
+
+def test_training_autocast_and_grads_keep_the_ordinary_convolution():
+    torch.manual_seed(0)
+    conv = nn.Conv2d(8, 8, 3, padding=1)
+    fast = copy.deepcopy(conv)
+    fast.__class__ = WinogradConv2d
+    x = torch.randn(1, 8, 20, 20, requires_grad=True)
+    assert torch.equal(fast(x), conv(x))  # autograd on: bit-identical to nn.Conv2d
+    fast(x).sum().backward()
+    assert fast.weight.grad is not None and x.grad is not None
+    with torch.no_grad(), torch.autocast('cpu', dtype=torch.bfloat16):
+        assert torch.equal(fast(x), conv(x))
+    fast64, conv64 = copy.deepcopy(fast).double(), copy.deepcopy(conv).double()
+    with torch.no_grad():  # float64: the ordinary convolution
+        assert torch.equal(fast64(x.double()), conv64(x.double()))
+
+
+def test_only_eligible_layers_are_converted():
+    net = nn.Sequential(
+        nn.Conv2d(4, 8, 3, padding=1),              # yes
+        nn.Conv2d(8, 8, 1),                         # 1x1: no
+        nn.Conv2d(8, 8, 3, padding=1, groups=8),    # depthwise: no
+        nn.Conv2d(8, 8, 3, stride=2, padding=1),    # stride 2: no
+        nn.Conv2d(8, 8, 3, padding=2, dilation=2),  # dilated: no
+        nn.Conv2d(8, 8, 3, padding=1, padding_mode='reflect'),  # no
+        nn.Conv2d(8, 8, 3, padding='same'),         # string padding: no
+        nn.Sequential(nn.Conv2d(8, 8, 3, padding=1)))  # nested: yes
+    keys = list(net.state_dict())
+    assert use_winograd_convs(net) == 2
+    assert [type(m) is WinogradConv2d for m in net[:7]] == [True] + [False] * 6
+    assert type(net[7][0]) is WinogradConv2d and winograd_eligible(net[7][0])
+    assert list(net.state_dict()) == keys
+    assert use_winograd_convs(net) == 0  # idempotent
+
+
+def test_no_nnpack_is_a_clear_error_and_a_converted_layer_falls_back(monkeypatch):
+    torch.manual_seed(0)
+    conv = nn.Conv2d(6, 6, 3, padding=1)
+    fast = copy.deepcopy(conv)
+    use_winograd_convs(fast)
+    monkeypatch.setattr(winograd_conv2d, 'nnpack_available', lambda: False)
+    with pytest.raises(RuntimeError, match='test_cfg.winograd=False'):
+        use_winograd_convs(nn.Sequential(nn.Conv2d(2, 2, 3)))
+    x = torch.randn(1, 6, 9, 9)
+    with torch.no_grad():  # e.g. a converted model on a CPU without AVX2: the ordinary conv
+        assert torch.equal(fast(x), conv(x))
+
+
+def test_a_model_with_winograd_predicts_what_the_plain_one_does():
+    """test_cfg.winograd=True: same weights, outputs within 1e-4 of their std, and training
+    forwards bit-identical."""
+    cfg = tiny_model_cfg()
+    torch.manual_seed(0)
+    plain = MODELS.build(cfg.model).eval()
+    cfg_fast = tiny_model_cfg(test_cfg=dict(winograd=True))
+    torch.manual_seed(0)
+    fast = MODELS.build(cfg_fast.model).eval()
+    fast.load_state_dict(plain.state_dict())
+    converted = [n for n, m in fast.named_modules() if type(m) is WinogradConv2d]
+    # the tiny backbone (EfficientViT-b0) has depthwise 3x3s only; EfficientViT-L's fused
+    # MBConvs are plain 3x3s
+    assert len(converted) >= 10 and any(n.startswith('neck') for n in converted) \
+        and any(n.startswith('head') for n in converted)
+    inputs = plain.data_preprocessor(collate([make_window(seed=3)]), False)['inputs']
+    with torch.no_grad():
+        ref = plain._forward(inputs, with_semantic=False)
+        out = fast._forward(inputs, with_semantic=False)
+    assert set(out) == set(ref)
+    for key in ref:
+        assert _rel_err(out[key], ref[key]) < 1e-4, key
+        assert not torch.equal(out[key], ref[key]), key
+    plain.train()
+    fast.train()
+    torch.manual_seed(1)
+    a = plain._forward(inputs, with_semantic=False)
+    torch.manual_seed(1)
+    b = fast._forward(inputs, with_semantic=False)
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    with pytest.raises(ValueError, match='test_cfg.winograd must be True or False'):
+        MODELS.build(tiny_model_cfg(test_cfg=dict(winograd='yes')).model)

@@ -1,0 +1,107 @@
+"""3x3 convolutions through NNPACK's Winograd kernels at inference on a CPU.
+
+PyTorch's CPU convolutions run on oneDNN, whose Winograd algorithm exists for AVX-512 machines
+only; on an AVX2 CPU a 3x3 convolution is a direct / GEMM convolution (9 multiply-adds per
+tap). PyTorch also ships NNPACK (``torch.backends.nnpack``), whose F(6x6, 3x3) Winograd
+transform needs about a quarter of the multiplications, but ATen picks it only for batches of
+16 or more. :class:`WinogradConv2d` calls it directly (``torch._nnpack_spatial_convolution``)
+where it applies and is an ordinary ``nn.Conv2d`` everywhere else.
+
+Where it applies (checked on every call, so one model serves training, GPUs and bf16): float32
+CPU tensors, no autograd graph (inference), 4-D input; the layer itself must be 3x3, stride 1,
+dilation 1, one group, zero padding (:func:`winograd_eligible`, tested once when a model is
+converted with :func:`use_winograd_convs`).
+
+Accuracy: Winograd reorders the arithmetic; against a float64 convolution its largest error is
+a few 1e-5 of the output's standard deviation where oneDNN's is about 2e-5 (a 384-channel
+3x3 convolution of a 200 x 200 map). The equality of a converted model with the plain one,
+within a stated tolerance, is a test (tests/test_models/test_winograd_conv2d.py).
+"""
+from typing import Tuple
+
+import torch
+from torch import Tensor, nn
+
+from tgrip.registry import MODELS
+
+__all__ = ['WinogradConv2d', 'winograd_eligible', 'use_winograd_convs', 'nnpack_available']
+
+
+_READY = None  # whether NNPACK initialised in this process (None: not asked yet)
+
+
+def nnpack_available() -> bool:
+    """Whether this PyTorch build has NNPACK and it initialises on this CPU (x86-64 with AVX2
+    and FMA3, or ARM with NEON). Asking also initialises it, which its convolution needs
+    (before that it fails with "NNPACK SpatialConvolution_updateOutput failed")."""
+    global _READY
+    if _READY is None:
+        backend = getattr(torch.backends, 'nnpack', None)
+        _READY = bool(backend is not None and backend.is_available())
+    return _READY
+
+
+def _pair(value) -> Tuple[int, int]:
+    return tuple(value) if isinstance(value, (tuple, list)) else (value, value)
+
+
+def winograd_eligible(conv: nn.Module) -> bool:
+    """Whether a layer is a plain 3x3 / stride 1 / dilation 1 / one-group / zero-padded
+    ``nn.Conv2d`` (a subclass with its own ``forward`` is left alone)."""
+    if type(conv) not in (nn.Conv2d, WinogradConv2d):
+        return False
+    return (tuple(conv.kernel_size) == (3, 3) and _pair(conv.stride) == (1, 1)
+            and _pair(conv.dilation) == (1, 1) and conv.groups == 1
+            and conv.padding_mode == 'zeros' and not isinstance(conv.padding, str))
+
+
+@MODELS.register_module()
+class WinogradConv2d(nn.Conv2d):
+    """``nn.Conv2d`` (3x3, stride 1) whose CPU float32 inference runs NNPACK's Winograd
+    convolution; the same parameters, state-dict keys and results within float error.
+
+    Shapes: ``(B, C_in, H, W) -> (B, C_out, H, W)`` (with the layer's padding, usually 1).
+    """
+
+    def _use_nnpack(self, x: Tensor) -> bool:
+        if x.device.type != 'cpu' or x.dtype != torch.float32 or x.dim() != 4:
+            return False
+        if not nnpack_available():  # e.g. a converted model moved to a CPU without AVX2
+            return False
+        if self.weight.dtype != torch.float32 or torch.is_autocast_enabled('cpu'):
+            return False
+        if torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
+            return False  # training: the ordinary convolution and its backward
+        return True
+
+    def forward(self, x: Tensor) -> Tensor:
+        if not self._use_nnpack(x):
+            return super().forward(x)
+        bias = self.bias
+        if bias is None:  # NNPACK wants a bias vector
+            bias = x.new_zeros(self.out_channels)
+        return torch._nnpack_spatial_convolution(x.contiguous(), self.weight, bias,
+                                                 list(_pair(self.padding)), [1, 1])
+
+
+def use_winograd_convs(module: nn.Module) -> int:
+    """Turn every eligible ``nn.Conv2d`` inside ``module`` into a :class:`WinogradConv2d` in
+    place (same parameters and buffers; only the class changes).
+
+    Returns:
+        int: how many layers were converted.
+
+    Raises:
+        RuntimeError: this PyTorch has no NNPACK, or it does not run on this CPU.
+    """
+    if not nnpack_available():
+        raise RuntimeError('WinogradConv2d needs NNPACK (torch.backends.nnpack.is_available() '
+                           'is False here: a PyTorch built without it, or a CPU without AVX2 / '
+                           'NEON); set model.test_cfg.winograd=False')
+    count = 0
+    for sub in module.modules():
+        if type(sub) is nn.Conv2d and winograd_eligible(sub):
+            sub.__class__ = WinogradConv2d
+            count += 1
+    return count
+
