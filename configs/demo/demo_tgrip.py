@@ -29,10 +29,10 @@ semantic_cache = dict(root='data/demo/semantic_cache')
 # class prompts' embeddings (SentenceTextTeacher), so the targets of two classes are less alike
 # (mean cosine between the 9 prompts 0.10 instead of 0.43; car / police car 0.52 instead of 0.71)
 # and the cosine loss has a reason to tell them apart. Measured on the held-out scene (README,
-# "Semantic metrics", session 9; stage 2 from 2 stage-1 checkpoints, 4 runs each): top-1
-# 61.3-66.3 % with it, 55.9-65.3 % without; from the weaker stage 1, 61.3 vs 55.9 %
-# (construction 45 vs 0 %, truck 100 vs 59 %). Synonyms keep their nearest prompt ("a lorry" ->
-# "a truck"); with center=1 they do not ("a lorry" -> "an ambulance").
+# "Semantic metrics", session 9; stage 2 from 3 stage-1 checkpoints, 5 runs each): top-1
+# 56.8-66.3 % with it, 53.7-65.3 % without; from the two weaker stage-1 checkpoints 61.3 vs
+# 55.9 % and 56.8 vs 53.7 % (trucks 100 vs 59 % and 63 vs 6 %). Synonyms keep their nearest
+# prompt ("a lorry" -> "a truck"); with center=1 they do not ("a lorry" -> "an ambulance").
 semantic_teacher = dict(center=0.5)
 
 # the semantic head's width and the transform's teacher / cache follow `semantic_teacher` and
