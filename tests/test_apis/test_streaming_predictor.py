@@ -148,3 +148,29 @@ def test_init_model_loads_weights_only(tmp_path, model_and_frames):
     torch.save(dict(state_dict={'foo.weight': torch.zeros(1)}), bad)
     with pytest.raises(KeyError, match='foo.weight'):
         load_model_weights(other, str(bad))
+
+
+def test_stream_equals_full_window_with_winograd_convolutions(model_and_frames):
+    """test_cfg.winograd (NNPACK 3x3 convolutions) on both paths: streaming still equals the
+    full window (the Winograd convolution treats every image of a batch alone), while the
+    outputs differ from the plain model's (it really ran)."""
+    from tgrip.models.layers import use_winograd_convs
+    model, frames = model_and_frames
+    fast = copy.deepcopy(model)
+    assert use_winograd_convs(fast) > 0
+    scene = frames[0]['scene_name']
+    frames = [f for f in frames if f['scene_name'] == scene][:5]
+    predictor, plain = StreamingPredictor(fast), StreamingPredictor(model)
+    for info in frames:
+        result, reference = predictor(info), plain(info)
+        ref_out, ref_sample = full_window(predictor, result_window(frames, info))
+        for name, value in ref_out.items():
+            assert (value - result.outputs[name]).abs().max().item() <= TOL, name
+            assert not torch.equal(result.outputs[name], reference.outputs[name]), name
+        assert torch.equal(result.data_sample.pred_instance, ref_sample.pred_instance)
+
+
+def result_window(frames, info):
+    """The 3-frame window ending at ``info``, the first frame repeated at the start."""
+    k = frames.index(info)
+    return ([frames[0]] * 2 + frames[:k + 1])[-3:]
