@@ -49,6 +49,9 @@ def test_one_layer_equals_the_double_precision_convolution(bias):
     assert _rel_err(out, ref64) < 2e-4
     assert _rel_err(plain, ref64) < 2e-4
     assert not torch.equal(out, plain)  # it really took the other kernel
+    with torch.no_grad():  # an empty batch (NNPACK fails on it) and a 1x1 map
+        assert fast(x[:0]).shape == (0, 40, 37, 53)
+        assert _rel_err(fast(x[:, :, :1, :1]), conv(x[:, :, :1, :1])) < 2e-4
     # padding 0 too
     fast.padding = (0, 0)
     with torch.no_grad():
@@ -82,11 +85,12 @@ def test_only_eligible_layers_are_converted():
         nn.Conv2d(8, 8, 3, padding=2, dilation=2),  # dilated: no
         nn.Conv2d(8, 8, 3, padding=1, padding_mode='reflect'),  # no
         nn.Conv2d(8, 8, 3, padding='same'),         # string padding: no
+        nn.Conv2d(8, 8, 3, padding=3),              # padding >= kernel (NNPACK fails): no
         nn.Sequential(nn.Conv2d(8, 8, 3, padding=1)))  # nested: yes
     keys = list(net.state_dict())
     assert use_winograd_convs(net) == 2
-    assert [type(m) is WinogradConv2d for m in net[:7]] == [True] + [False] * 6
-    assert type(net[7][0]) is WinogradConv2d and winograd_eligible(net[7][0])
+    assert [type(m) is WinogradConv2d for m in net[:8]] == [True] + [False] * 7
+    assert type(net[8][0]) is WinogradConv2d and winograd_eligible(net[8][0])
     assert list(net.state_dict()) == keys
     assert use_winograd_convs(net) == 0  # idempotent
 

@@ -8,9 +8,10 @@ transform needs about a quarter of the multiplications, but ATen picks it only f
 where it applies and is an ordinary ``nn.Conv2d`` everywhere else.
 
 Where it applies (checked on every call, so one model serves training, GPUs and bf16): float32
-CPU tensors, no autograd graph (inference), 4-D input; the layer itself must be 3x3, stride 1,
-dilation 1, one group, zero padding (:func:`winograd_eligible`, tested once when a model is
-converted with :func:`use_winograd_convs`).
+CPU tensors, no autograd graph (inference), a non-empty 4-D input; the layer itself must be
+3x3, stride 1, dilation 1, one group, zero padding below the kernel size
+(:func:`winograd_eligible`, tested once when a model is converted with
+:func:`use_winograd_convs`).
 
 Accuracy: Winograd reorders the arithmetic; against a float64 convolution its largest error is
 a few 1e-5 of the output's standard deviation where oneDNN's is about 2e-5 (a 384-channel
@@ -46,13 +47,14 @@ def _pair(value) -> Tuple[int, int]:
 
 
 def winograd_eligible(conv: nn.Module) -> bool:
-    """Whether a layer is a plain 3x3 / stride 1 / dilation 1 / one-group / zero-padded
-    ``nn.Conv2d`` (a subclass with its own ``forward`` is left alone)."""
+    """Whether a layer is a plain 3x3 / stride 1 / dilation 1 / one-group ``nn.Conv2d`` with
+    zero padding of at most 2 (a subclass with its own ``forward`` is left alone)."""
     if type(conv) not in (nn.Conv2d, WinogradConv2d):
         return False
     return (tuple(conv.kernel_size) == (3, 3) and _pair(conv.stride) == (1, 1)
             and _pair(conv.dilation) == (1, 1) and conv.groups == 1
-            and conv.padding_mode == 'zeros' and not isinstance(conv.padding, str))
+            and conv.padding_mode == 'zeros' and not isinstance(conv.padding, str)
+            and all(0 <= p < 3 for p in _pair(conv.padding)))  # NNPACK: padding < kernel
 
 
 @MODELS.register_module()
@@ -64,7 +66,8 @@ class WinogradConv2d(nn.Conv2d):
     """
 
     def _use_nnpack(self, x: Tensor) -> bool:
-        if x.device.type != 'cpu' or x.dtype != torch.float32 or x.dim() != 4:
+        if x.device.type != 'cpu' or x.dtype != torch.float32 or x.dim() != 4 \
+                or x.numel() == 0:  # NNPACK fails on an empty batch
             return False
         if not nnpack_available():  # e.g. a converted model moved to a CPU without AVX2
             return False
