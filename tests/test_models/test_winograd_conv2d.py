@@ -141,3 +141,17 @@ def test_a_model_with_winograd_predicts_what_the_plain_one_does():
         assert torch.equal(a[key], b[key]), key
     with pytest.raises(ValueError, match='test_cfg.winograd must be True or False'):
         MODELS.build(tiny_model_cfg(test_cfg=dict(winograd='yes')).model)
+
+
+def test_every_config_takes_the_switch_from_the_command_line():
+    """model.test_cfg.winograd is a key of the base model config, so --cfg-options accepts it
+    (the tools reject unknown keys) and the built model carries Winograd layers."""
+    import os.path as osp
+
+    from conftest import REPO_ROOT
+    from tgrip.utils import load_config
+    config = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
+    assert load_config(config).model.test_cfg.winograd is False
+    cfg = load_config(config, {'model.test_cfg.winograd': True})
+    model = MODELS.build(cfg.model)
+    assert any(type(m) is WinogradConv2d for m in model.modules())

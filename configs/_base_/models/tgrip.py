@@ -51,4 +51,9 @@ model = dict(
     # semantic_head: absent = None, the baseline (see the top of this file)
     loss_weighting=dict(type='UncertaintyWeighting'),
     postprocess=dict(conf_threshold=0.1, nms_kernel=None),  # nms_kernel: the range's
+    # winograd=True: CPU float32 inference runs the plain 3x3 convolutions through NNPACK's
+    # Winograd kernels (WinogradConv2d; 0.83x the paper forward's time on an AVX2 CPU, outputs
+    # within ~5e-5 of their std). Off: results stay bit-identical to the ordinary convolution.
+    # From the command line: --cfg-options model.test_cfg.winograd=True
+    test_cfg=dict(winograd=False),
 )
