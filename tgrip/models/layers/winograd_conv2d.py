@@ -3,12 +3,15 @@
 PyTorch's CPU convolutions run on oneDNN, whose Winograd algorithm exists for AVX-512 machines
 only; on an AVX2 CPU a 3x3 convolution is a direct / GEMM convolution (9 multiply-adds per
 tap). PyTorch also ships NNPACK (``torch.backends.nnpack``), whose F(6x6, 3x3) Winograd
-transform needs about a quarter of the multiplications, but ATen picks it only for batches of
-16 or more. :class:`WinogradConv2d` calls it directly (``torch._nnpack_spatial_convolution``)
+transform needs about a quarter of the multiplications, but ATen's convolution dispatch does
+not choose it here (under torch.profiler a 3x3 convolution of batch 1, 15 or 16 ran oneDNN or
+ATen's slow convolution). :class:`WinogradConv2d` calls it directly
+(``torch._nnpack_spatial_convolution``)
 where it applies and is an ordinary ``nn.Conv2d`` everywhere else.
 
 Where it applies (checked on every call, so one model serves training, GPUs and bf16): float32
-CPU tensors, no autograd graph (inference), a non-empty 4-D input; the layer itself must be
+CPU tensors with gradients off (``torch.no_grad`` / ``inference_mode``, as the test loops and
+the streaming predictor run), a non-empty 4-D input; the layer itself must be
 3x3, stride 1, dilation 1, one group, zero padding below the kernel size
 (:func:`winograd_eligible`, tested once when a model is converted with
 :func:`use_winograd_convs`).
@@ -73,8 +76,8 @@ class WinogradConv2d(nn.Conv2d):
             return False
         if self.weight.dtype != torch.float32 or torch.is_autocast_enabled('cpu'):
             return False
-        if torch.is_grad_enabled() and (x.requires_grad or self.weight.requires_grad):
-            return False  # training: the ordinary convolution and its backward
+        if torch.is_grad_enabled():
+            return False  # training (frozen parts too): the ordinary convolution
         return True
 
     def forward(self, x: Tensor) -> Tensor:
