@@ -18,11 +18,16 @@ when its library is loaded.
 2. malloc thresholds (glibc only). glibc serves a block above its mmap threshold (dynamic, at
    most 32 MB by default) with a fresh ``mmap`` and returns it to the system when it is freed, so
    every large activation of every step is page-faulted in anew, and the top of the heap is
-   trimmed back likewise. Raising both thresholds (``mallopt(M_MMAP_THRESHOLD, 1 GiB)``,
-   ``mallopt(M_TRIM_THRESHOLD, 1 GiB)``) lets freed blocks be reused: README, "malloc
-   thresholds", has the measurement. Left alone when the environment sets
-   ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_`` (glibc has applied those) or
-   ``TGRIP_MALLOC_TUNING=0``.
+   trimmed back likewise. ``mallopt(M_MMAP_THRESHOLD, 1 GiB)`` keeps blocks below 1 GiB in the
+   heap, and ``mallopt(M_TRIM_THRESHOLD, -1)`` (mallopt(3): -1 disables trimming) keeps freed
+   heap memory for reuse: README, "malloc thresholds", has the measurement. A trim threshold of
+   1 GiB (the earlier setting) was not enough for the paper model: the backbone's 825 MB
+   activations of 18 images, freed side by side, left more than 1 GiB free at the top of the
+   heap, which was trimmed and faulted in again at every forward (2-core AMD EPYC, 1 thread:
+   1.5-2.1 M minor faults and 9-11 s of system time in a 29-31 s backbone + neck of one window;
+   with trimming off 0 faults and 18.9-19.9 s). The cost: the process keeps its peak heap until
+   it exits. Left alone when the environment sets ``MALLOC_MMAP_THRESHOLD_`` /
+   ``MALLOC_TRIM_THRESHOLD_`` (glibc has applied those) or ``TGRIP_MALLOC_TUNING=0``.
 """
 import ctypes
 import ctypes.util
@@ -34,11 +39,12 @@ os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
 MMAP_THRESHOLD = 1 << 30
-TRIM_THRESHOLD = 1 << 30  # a C int: 2 GiB would overflow
+TRIM_THRESHOLD = -1  # never trim the heap (mallopt(3))
 
 
 def tune_malloc() -> bool:
-    """Raise glibc's mmap and trim thresholds for this process; True if applied."""
+    """Raise glibc's mmap threshold and turn off heap trimming for this process; True if
+    applied."""
     if os.environ.get('TGRIP_MALLOC_TUNING', '1') == '0' or any(
             k in os.environ for k in ('MALLOC_MMAP_THRESHOLD_', 'MALLOC_TRIM_THRESHOLD_')):
         return False

@@ -24,8 +24,10 @@ Sections (each optional, several may be given):
                       ratio to ``network``; ``+semantic`` = with the semantic head
                       (training-time head), ``predict`` = network + instance post-processing;
                       ``--compile`` adds the torch.compile rows, ``--winograd`` the rows of
-                      a copy with NNPACK Winograd 3x3 convolutions and their output error
-                      against the plain model) and peak memory (CUDA: max_memory_allocated; CPU:
+                      a copy with NNPACK Winograd 3x3 convolutions, ``--fast-cpu`` those of a
+                      copy with all CPU inference rewrites (Winograd, folded batch norms, the
+                      sigmoid-form GELU), each with its output error against the plain model)
+                      and peak memory (CUDA: max_memory_allocated; CPU:
                       growth of the process's peak RSS, ru_maxrss) for each of --batch-sizes and
                       --precisions (fp32, bf16 via autocast), on --device. Inputs: one window of
                       the test split when its infos exist (repeated to the batch), else synthetic
@@ -81,6 +83,9 @@ def parse_args(argv=None):
     parser.add_argument('--winograd', action='store_true',
                         help='--model: also time a copy whose 3x3 convolutions run NNPACK\'s '
                         'Winograd kernels (model.test_cfg.winograd=True), interleaved')
+    parser.add_argument('--fast-cpu', action='store_true',
+                        help='--model: also time a copy with all CPU inference rewrites '
+                        '(model.test_cfg winograd, fold_bn and fast_gelu = True), interleaved')
     parser.add_argument('--train-step', action='store_true',
                         help='--model: peak memory and time of one training step, with and '
                         'without activation checkpointing (with_cp)')
@@ -124,7 +129,7 @@ def main(argv=None):
                             args.repeats, args.cfg_options, args.device,
                             streaming=not args.no_streaming, compiled=args.compile,
                             modes=args.modes, reference=args.reference_attention,
-                            winograd=args.winograd)
+                            winograd=args.winograd, fast_cpu=args.fast_cpu)
         if args.train_step:
             rows += bench_train_step(args.model, args.cfg_options, args.device)
         if args.gather_backward:

@@ -346,3 +346,53 @@ def test_modules_gather_path_equal_reference(shapes, ref_levels):
         for g, rg in zip(grads, ref_grads):
             torch.testing.assert_close(g, rg, rtol=1e-8, atol=1e-10)
         assert grads[0].abs().sum() > 0  # the offsets' weights get a gradient
+
+
+@pytest.mark.parametrize('dtype', [torch.float64, torch.float32])
+def test_inference_gather_in_query_chunks_equals_one_pass(dtype):
+    """Without autograd the gather path runs the queries in chunks over one pixel table
+    (MSDeformAttn.gather): the same outputs as one pass (with autograd on) and as the
+    reference, for chunks that do not divide the queries, with levels of two shapes and, in
+    3D, masked anchors."""
+    shapes = [(6, 8), (3, 5)]
+    gen = torch.Generator().manual_seed(11)
+    num_value = sum(h * w for h, w in shapes)
+    attn2d = MSDeformAttn(embed_dims=8, num_heads=2, num_levels=2, num_points=3)
+    attn3d = MSDeformAttn3D(embed_dims=8, num_heads=2, num_levels=2, num_z_anchors=3,
+                            points_per_anchor=2)
+    for mod in (attn2d, attn3d):
+        mod.to(dtype)
+        _randomise(mod, 12)
+    query = torch.randn(2, 23, 8, generator=gen, dtype=dtype)
+    value = torch.randn(2, num_value, 8, generator=gen, dtype=dtype)
+    ref2d = torch.rand(2, 23, 2, generator=gen, dtype=dtype)
+    ref3d = torch.rand(2, 23, 3, 2, generator=gen, dtype=dtype) * 1.2 - 0.1
+    mask = torch.rand(2, 23, 3, generator=gen) > 0.3
+    tol = dict(rtol=1e-12, atol=1e-12) if dtype == torch.float64 else dict(rtol=1e-5,
+                                                                           atol=1e-6)
+    calls = [(attn2d, lambda: attn2d(query, ref2d, value, shapes)),
+             (attn3d, lambda: attn3d(query, ref3d, value, shapes, point_mask=mask))]
+    for mod, call in calls:
+        one_pass = call().detach()  # autograd on: one pass
+        with msda_mod.reference_attention():
+            reference = call().detach()
+        per_query = 2 * mod.num_heads * mod.num_levels * mod.num_points
+        chunks = []
+        for step in (1, 5, 23):
+            mod.gather_chunk_points = step * per_query
+            seen = []
+            original = msda_mod.gather_pixels
+
+            def spy(value_, *args, **kwargs):
+                seen.append(args[1].shape[1])  # queries of this chunk
+                return original(value_, *args, **kwargs)
+            try:
+                msda_mod.gather_pixels = spy
+                with torch.no_grad():
+                    chunks.append(call())
+            finally:
+                msda_mod.gather_pixels = original
+            assert seen == ([step] * (23 // step) + ([23 % step] if 23 % step else [])), step
+        for out in chunks:
+            torch.testing.assert_close(out, one_pass, **tol)
+            torch.testing.assert_close(out, reference, **tol)

@@ -11,7 +11,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from tests.fixtures.bev_batch import collate, make_window, tiny_model_cfg
+from tests.fixtures.bev_batch import (assert_rewrite_keeps_the_model, collate, make_window,
+                                     tiny_model_cfg)
 from tgrip.models.layers import winograd_conv2d
 from tgrip.models.layers.winograd_conv2d import (WinogradConv2d, nnpack_available,
                                                  use_winograd_convs, winograd_eligible)
@@ -124,21 +125,7 @@ def test_a_model_with_winograd_predicts_what_the_plain_one_does():
     assert len(converted) >= 10 and any(n.startswith('neck') for n in converted) \
         and any(n.startswith('head') for n in converted)
     inputs = plain.data_preprocessor(collate([make_window(seed=3)]), False)['inputs']
-    with torch.no_grad():
-        ref = plain._forward(inputs, with_semantic=False)
-        out = fast._forward(inputs, with_semantic=False)
-    assert set(out) == set(ref)
-    for key in ref:
-        assert _rel_err(out[key], ref[key]) < 1e-4, key
-        assert not torch.equal(out[key], ref[key]), key
-    plain.train()
-    fast.train()
-    torch.manual_seed(1)
-    a = plain._forward(inputs, with_semantic=False)
-    torch.manual_seed(1)
-    b = fast._forward(inputs, with_semantic=False)
-    for key in a:
-        assert torch.equal(a[key], b[key]), key
+    assert_rewrite_keeps_the_model(plain, fast, inputs)
     with pytest.raises(ValueError, match='test_cfg.winograd must be True or False'):
         MODELS.build(tiny_model_cfg(test_cfg=dict(winograd='yes')).model)
 

@@ -67,26 +67,34 @@ def test_every_tool_imports_process_env_before_torch_loads():
 def test_process_env_raises_the_malloc_thresholds_unless_told_not_to():
     # a freed 64 MB block stays in the heap once the thresholds are raised, so allocating it
     # again touches pages already mapped; with glibc's defaults it is unmapped on free and every
-    # page faults again
-    code = ('import ctypes, resource, tgrip.process_env as pe\n'
+    # page faults again. Two 576 MB blocks freed side by side leave 1.1 GiB free at the top of
+    # the heap: kept too (no trimming), where a 1 GiB trim threshold gave it back to the system
+    code = ('import ctypes, resource, sys, tgrip.process_env as pe\n'
             'libc = ctypes.CDLL("libc.so.6"); libc.malloc.restype = ctypes.c_void_p\n'
             'libc.free.argtypes = [ctypes.c_void_p]\n'
+            'size = int(sys.argv[1]) << 20\n'
             'def block():\n'
-            '    p = libc.malloc(64 << 20); ctypes.memset(p, 1, 64 << 20); libc.free(p)\n'
+            '    ps = [libc.malloc(size) for _ in range(int(sys.argv[2]))]\n'
+            '    [ctypes.memset(p, 1, size) for p in ps]\n'
+            '    [libc.free(p) for p in reversed(ps)]\n'
             'block(); r = resource.getrusage(resource.RUSAGE_SELF).ru_minflt; block()\n'
             'print(pe.MALLOC_TUNED, resource.getrusage(resource.RUSAGE_SELF).ru_minflt - r)')
     env = {k: v for k, v in os.environ.items() if not k.startswith(('MALLOC_', 'TGRIP_MALLOC'))}
-    runs = {}
-    for name, extra in (('tuned', {}), ('off', {'TGRIP_MALLOC_TUNING': '0'}),
-                        ('glibc env', {'MALLOC_TRIM_THRESHOLD_': '131072'})):
-        out = subprocess.run([sys.executable, '-c', code], env={**env, **extra},
-                             capture_output=True, text=True)
-        assert out.returncode == 0, out.stderr
-        tuned, faults = out.stdout.split()
-        runs[name] = (tuned, int(faults))
-    assert [runs[n][0] for n in runs] == ['True', 'False', 'False'], runs
-    pages = (64 << 20) // 4096
-    assert runs['off'][1] > pages // 2 and runs['tuned'][1] < pages // 10, runs
+    for size, count in ((64, 1), (576, 2)):
+        runs = {}
+        for name, extra in (('tuned', {}), ('off', {'TGRIP_MALLOC_TUNING': '0'}),
+                            ('glibc env', {'MALLOC_TRIM_THRESHOLD_': '131072'})):
+            if size > 64 and name == 'glibc env':
+                continue
+            out = subprocess.run([sys.executable, '-c', code, str(size), str(count)],
+                                 env={**env, **extra}, capture_output=True, text=True)
+            assert out.returncode == 0, out.stderr
+            tuned, faults = out.stdout.split()
+            runs[name] = (tuned, int(faults))
+        assert runs['tuned'][0] == 'True' and runs['off'][0] == 'False', runs
+        assert runs.get('glibc env', ('False', ))[0] == 'False', runs
+        pages = count * (size << 20) // 4096
+        assert runs['off'][1] > pages // 2 and runs['tuned'][1] < pages // 10, (size, runs)
 
 
 @pytest.mark.parametrize('key,nearest', [

@@ -28,7 +28,7 @@ from tgrip.geometry.bev_grid import bev_grid_size
 from tgrip.registry import MODELS
 from tgrip.structures import BEVDataSample
 from .utils import ego_motion_vectors, predict_instances
-from .layers.winograd_conv2d import use_winograd_convs
+from .layers import fold_batch_norms, use_fast_gelu, use_winograd_convs
 
 __all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES']
 
@@ -85,6 +85,12 @@ class TGRIP(BaseModel):
             float32 inference through NNPACK's Winograd kernels
             (:class:`tgrip.models.layers.WinogradConv2d`: equal within float error, faster on
             CPUs without AVX-512; training, GPUs and bf16 keep the ordinary convolution).
+            ``fold_bn=True`` folds every batch norm that follows a convolution into it at
+            inference (:func:`tgrip.models.layers.fold_batch_norms`) and ``fast_gelu=True``
+            computes the tanh GELU as ``x * sigmoid(2 u)`` at inference
+            (:class:`tgrip.models.layers.FastGELUTanh`); all three change only classes (the
+            state-dict keys stay), run only with gradients off, and change the outputs by
+            float rounding (tested).
         frozen_modules (sequence of str): children kept fixed in training (e.g. ``('backbone',
             'neck', 'bev_encoder')``): no gradients (``requires_grad=False``, so autograd does
             not record their forward and skips their backward) and always in eval mode
@@ -159,11 +165,13 @@ class TGRIP(BaseModel):
         self.frozen_modules = self._check_frozen(frozen_modules)
         for name in self.frozen_modules:
             getattr(self, name).requires_grad_(False)
-        winograd = self.test_cfg.get('winograd', False)
-        if not isinstance(winograd, bool):
-            raise ValueError(f'TGRIP: test_cfg.winograd must be True or False, got {winograd!r}')
-        if winograd:
-            use_winograd_convs(self)
+        for key, convert in (('fold_bn', fold_batch_norms), ('winograd', use_winograd_convs),
+                             ('fast_gelu', use_fast_gelu)):
+            value = self.test_cfg.get(key, False)
+            if not isinstance(value, bool):
+                raise ValueError(f'TGRIP: test_cfg.{key} must be True or False, got {value!r}')
+            if value:
+                convert(self)
 
     def _check_frozen(self, names: Sequence[str]) -> Tuple[str, ...]:
         if isinstance(names, str):

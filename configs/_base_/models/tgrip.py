@@ -51,9 +51,13 @@ model = dict(
     # semantic_head: absent = None, the baseline (see the top of this file)
     loss_weighting=dict(type='UncertaintyWeighting'),
     postprocess=dict(conf_threshold=0.1, nms_kernel=None),  # nms_kernel: the range's
-    # winograd=True: CPU float32 inference runs the plain 3x3 convolutions through NNPACK's
-    # Winograd kernels (WinogradConv2d; 0.83x the paper forward's time on an AVX2 CPU, outputs
-    # within ~5e-5 of their std). Off: results stay bit-identical to the ordinary convolution.
-    # From the command line: --cfg-options model.test_cfg.winograd=True
-    test_cfg=dict(winograd=False),
+    # CPU inference rewrites (off: results bit-identical to the plain layers; on: within float
+    # rounding, tested; training is unchanged by all three):
+    #   winograd=True: the plain 3x3 convolutions of float32 inference run NNPACK's Winograd
+    #     kernels (WinogradConv2d; 0.83x the paper forward's time on an AVX2 CPU);
+    #   fold_bn=True: batch norms folded into the convolution before them (BNFoldedConv2d);
+    #   fast_gelu=True: the backbone's tanh GELU as x * sigmoid(2u) (FastGELUTanh).
+    # From the command line, e.g. --cfg-options model.test_cfg.winograd=True
+    # model.test_cfg.fold_bn=True model.test_cfg.fast_gelu=True
+    test_cfg=dict(winograd=False, fold_bn=False, fast_gelu=False),
 )

@@ -17,7 +17,7 @@ cell ``(row, col)``. Bilinear interpolation, zeros outside the map. Locations ar
 (column, row) order (the authors' bug D stacked (row, column)).
 """
 import math
-from typing import List, Optional, Sequence, Tuple, Union
+from typing import List, NamedTuple, Optional, Sequence, Tuple, Union
 
 import torch
 import torch.nn.functional as F
@@ -28,8 +28,8 @@ from tgrip.registry import MODELS
 from .weighted_row_sum import weighted_row_sum
 
 __all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch', 'ms_deform_attn_fast',
-           'ms_deform_attn_gather', 'gather_pixels', 'use_gather_path', 'reference_attention',
-           'MSDeformAttn']
+           'ms_deform_attn_gather', 'gather_pixels', 'pixel_table', 'PixelTable',
+           'use_gather_path', 'reference_attention', 'MSDeformAttn']
 
 SpatialShapes = Union[torch.Tensor, Sequence[Sequence[int]]]
 
@@ -175,12 +175,45 @@ def _level_sizes(shapes, dtype, device):
     return size_x.view(-1, 1), size_y.view(-1, 1)
 
 
-def gather_pixels(value: torch.Tensor, shapes: List[Tuple[int, int]], pix_x: torch.Tensor,
-                  pix_y: torch.Tensor, attention_weights: torch.Tensor) -> torch.Tensor:
+class PixelTable(NamedTuple):
+    """The values of :func:`gather_pixels` as a zero-bordered row table, built once per value
+    tensor and shared by every chunk of queries (:func:`pixel_table`)."""
+    table: torch.Tensor  # (rows, D)
+    shapes: List[Tuple[int, int]]
+    batch: int
+    heads: int
+    head_dims: int
+    total: int  # bordered cells per batch element
+    starts: List[int]  # first bordered cell of each level
+
+
+def pixel_table(value: torch.Tensor, shapes: List[Tuple[int, int]],
+                dtype: Optional[torch.dtype] = None) -> PixelTable:
+    """(B, S, M, D) values -> :class:`PixelTable`: level (H, W) becomes (H + 3, W + 3) with the
+    map at rows / columns 1..H / W and zeros around it, so every bilinear corner of a clamped
+    pixel coordinate is a valid row (corners outside the map read zeros); table row
+    ``(b S' + cell) M + m``, i.e. the values in their own layout, no transpose."""
+    bs, num_value, m, head_dims = value.shape
+    _check_shapes(shapes, num_value, len(shapes))
+    dtype = dtype or value.dtype
+    tables, starts, total = [], [], 0
+    for (h, w), v in zip(shapes, value.to(dtype).split([h * w for h, w in shapes], 1)):
+        tables.append(F.pad(v.reshape(bs, h, w, m * head_dims), (0, 0, 1, 2, 1, 2)).reshape(
+            bs, (h + 3) * (w + 3), m, head_dims))
+        starts.append(total)
+        total += (h + 3) * (w + 3)
+    table = (torch.cat(tables, 1) if len(tables) > 1 else tables[0]).reshape(-1, head_dims)
+    return PixelTable(table, list(shapes), bs, m, head_dims, total, starts)
+
+
+def gather_pixels(value: Union[torch.Tensor, PixelTable], shapes: List[Tuple[int, int]],
+                  pix_x: torch.Tensor, pix_y: torch.Tensor,
+                  attention_weights: torch.Tensor) -> torch.Tensor:
     """The core of :func:`ms_deform_attn_gather` on continuous pixel coordinates.
 
     Args:
-        value (Tensor): (B, S, M, D).
+        value (Tensor | PixelTable): (B, S, M, D), or its :func:`pixel_table` (reused by
+            callers that gather for the queries in chunks).
         shapes (list[tuple[int, int]]): (H_l, W_l) per level.
         pix_x, pix_y (Tensor): (B, Q, M, L, P) pixel coordinates, pixel centres at integers
             (``x W_l - 0.5`` of a normalised x); overwritten when they need no gradient.
@@ -189,19 +222,18 @@ def gather_pixels(value: torch.Tensor, shapes: List[Tuple[int, int]], pix_x: tor
     Returns:
         Tensor: (B, Q, M*D).
     """
-    bs, num_value, m, head_dims = value.shape
     _, num_query, _, num_levels, num_points = pix_x.shape
-    _check_shapes(shapes, num_value, num_levels)
-    dtype = torch.promote_types(value.dtype, pix_x.dtype)
-    device = value.device
-    # zero-bordered table: level (H, W) -> (H + 3, W + 3), the map at rows / columns 1..H / W
-    tables, starts, total = [], [], 0
-    for (h, w), v in zip(shapes, value.to(dtype).split([h * w for h, w in shapes], 1)):
-        tables.append(F.pad(v.reshape(bs, h, w, m * head_dims), (0, 0, 1, 2, 1, 2)).reshape(
-            bs, (h + 3) * (w + 3), m, head_dims))
-        starts.append(total)
-        total += (h + 3) * (w + 3)
-    table = (torch.cat(tables, 1) if num_levels > 1 else tables[0]).reshape(-1, head_dims)
+    if isinstance(value, PixelTable):
+        tab = value
+        if tab.shapes != list(shapes):
+            raise ValueError(f'pixel table of levels {tab.shapes}, asked for {shapes}')
+    else:
+        _check_shapes(shapes, value.shape[1], num_levels)
+        tab = pixel_table(value, shapes, torch.promote_types(value.dtype, pix_x.dtype))
+    bs, m, head_dims, total, starts = tab.batch, tab.heads, tab.head_dims, tab.total, tab.starts
+    table = tab.table
+    dtype = table.dtype
+    device = table.device
     rows = table.shape[0]
     idt = torch.int32 if rows < 2 ** 31 else torch.int64
     size_x, size_y = _level_sizes(shapes, dtype, device)
@@ -217,7 +249,7 @@ def gather_pixels(value: torch.Tensor, shapes: List[Tuple[int, int]], pix_x: tor
     const = ((torch.arange(bs, dtype=idt, device=device).view(-1, 1, 1, 1, 1) * total + offset)
              * m + torch.arange(m, dtype=idt, device=device).view(1, 1, -1, 1, 1))
     attn = attention_weights.to(dtype)
-    grad = torch.is_grad_enabled() and (value.requires_grad or pix_x.requires_grad or
+    grad = torch.is_grad_enabled() and (table.requires_grad or pix_x.requires_grad or
                                         pix_y.requires_grad or attn.requires_grad)
 
     def clamp(px, size):  # to [-1, size]: every corner lies in the bordered table
@@ -386,6 +418,11 @@ class MSDeformAttn(nn.Module):
         self.num_points = num_points
         self.query_dims = query_dims or embed_dims
         self.im2col_step = im2col_step
+        # sampling points per chunk of the inference gather (:meth:`gather`; None: one pass).
+        # 2^18 = 4096 queries of the paper's temporal self-attention (64 points each): 0.32 vs
+        # 0.40 s per call under torch.profiler (2-core AMD EPYC, 1 thread; 40 000 queries,
+        # two 200 x 200 levels), the gather itself 118 vs 161 ms
+        self.gather_chunk_points = 1 << 18
         self.sampling_offsets = nn.Linear(self.query_dims,
                                           num_heads * num_levels * num_points * 2)
         self.attention_weights = nn.Linear(self.query_dims, num_heads * num_levels * num_points)
@@ -442,6 +479,68 @@ class MSDeformAttn(nn.Module):
         bs, num_value, _ = value.shape
         return value.view(bs, num_value, self.num_heads, self.embed_dims // self.num_heads)
 
+    def sampling(self, query: torch.Tensor, reference_points: torch.Tensor,
+                 shapes: List[Tuple[int, int]], point_mask: Optional[torch.Tensor] = None
+                 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Attention weights and pixel coordinates of the gather path.
+
+        Args:
+            query (Tensor): (B, Q, query_dims).
+            reference_points (Tensor): (B, Q, 2) or (B, Q, L, 2) normalised ``(x, y)``.
+            shapes (list[tuple[int, int]]): (H_l, W_l).
+            point_mask: unused here (see :class:`MSDeformAttn3D`).
+
+        Returns:
+            tuple[Tensor, Tensor, Tensor]: softmax weights, pixel x and pixel y, each
+            (B, Q, M, L, P); pixel = reference W - 0.5 + offset (in cells), straight from the
+            offsets (no normalised locations in between).
+        """
+        bs, num_query, _ = query.shape
+        m, lv, p = self.num_heads, self.num_levels, self.num_points
+        weights = self.attention_weights(query).view(bs, num_query, m, lv * p)
+        weights = weights.softmax(-1).view(bs, num_query, m, lv, p)
+        off_x, off_y = self.planar_offsets(query)  # (B, Q, M, L, P) each
+        loc_dtype = torch.promote_types(reference_points.dtype, off_x.dtype)
+        size_x, size_y = _level_sizes(shapes, loc_dtype, query.device)
+        ref = reference_points.to(loc_dtype)
+        ref = ref[:, :, None, None, None] if ref.dim() == 3 else ref[:, :, None, :, None]
+        pix_x = off_x.to(loc_dtype) + (ref[..., 0] * size_x - 0.5)
+        pix_y = off_y.to(loc_dtype) + (ref[..., 1] * size_y - 0.5)
+        return weights, pix_x, pix_y
+
+    def gather(self, query: torch.Tensor, reference_points: torch.Tensor, value: torch.Tensor,
+               shapes: List[Tuple[int, int]],
+               point_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """The gather path: :meth:`sampling`, then :func:`gather_pixels`; (B, Q, C).
+
+        ``value`` is (B, S, M, D) (projected). Without autograd the queries run in chunks of
+        about ``gather_chunk_points`` sampling points over one :func:`pixel_table` (per query
+        the work is independent; same arithmetic as one pass): a chunk's weight and index
+        planes (4 MB at 2^18 points) are gathered from while still in cache, instead of being
+        written whole (each (B, Q, M, L, P) plane of the paper's temporal self-attention
+        holds 2.6 M values, 10 MB) and read back from memory.
+        """
+        bs, num_query = query.shape[:2]
+        per_query = max(1, bs * self.num_heads * self.num_levels * self.num_points)
+        step = num_query
+        if not torch.is_grad_enabled() and self.gather_chunk_points is not None:
+            step = max(1, self.gather_chunk_points // per_query)
+        if step >= num_query:
+            weights, pix_x, pix_y = self.sampling(query, reference_points, shapes, point_mask)
+            return gather_pixels(value, shapes, pix_x, pix_y, weights)
+        out = table = None
+        for start in range(0, num_query, step):
+            part = slice(start, start + step)
+            weights, pix_x, pix_y = self.sampling(
+                query[:, part], reference_points[:, part], shapes,
+                None if point_mask is None else point_mask[:, part])
+            if table is None:  # the dtype of the first chunk's pixels, as one pass has it
+                table = pixel_table(value, shapes, torch.promote_types(value.dtype,
+                                                                       pix_x.dtype))
+                out = table.table.new_empty(bs, num_query, self.embed_dims)
+            out[:, part] = gather_pixels(table, shapes, pix_x, pix_y, weights)
+        return out
+
     def forward(self, query: torch.Tensor, reference_points: torch.Tensor, value: torch.Tensor,
                 spatial_shapes: SpatialShapes,
                 value_padding_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
@@ -460,20 +559,11 @@ class MSDeformAttn(nn.Module):
         bs, num_query, _ = query.shape
         m, lv, p = self.num_heads, self.num_levels, self.num_points
         v = self.project_value(value, value_padding_mask)
-        weights = self.attention_weights(query).view(bs, num_query, m, lv * p)
-        weights = weights.softmax(-1).view(bs, num_query, m, lv, p)
         if use_gather_path(v):
-            # pixel coordinates straight from the offsets (in cells): ref W - 0.5 + offset
-            shapes = _shape_list(spatial_shapes)
-            off_x, off_y = self.planar_offsets(query)  # (B, Q, M, L, P) each
-            loc_dtype = torch.promote_types(reference_points.dtype, off_x.dtype)
-            size_x, size_y = _level_sizes(shapes, loc_dtype, query.device)
-            ref = reference_points.to(loc_dtype)
-            ref = ref[:, :, None, None, None] if ref.dim() == 3 else ref[:, :, None, :, None]
-            pix_x = off_x.to(loc_dtype) + (ref[..., 0] * size_x - 0.5)
-            pix_y = off_y.to(loc_dtype) + (ref[..., 1] * size_y - 0.5)
-            out = gather_pixels(v, shapes, pix_x, pix_y, weights)
+            out = self.gather(query, reference_points, v, _shape_list(spatial_shapes))
         else:
+            weights = self.attention_weights(query).view(bs, num_query, m, lv * p)
+            weights = weights.softmax(-1).view(bs, num_query, m, lv, p)
             offsets = self.sampling_offsets(query).view(bs, num_query, m, lv, p, 2)
             if reference_points.dim() == 3:
                 reference_points = reference_points[:, :, None, :].expand(-1, -1, lv, -1)

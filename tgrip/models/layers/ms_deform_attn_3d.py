@@ -6,14 +6,14 @@ image; each anchor gets its own 2D reference point and ``points_per_anchor`` sam
 per head and level around it (the BEVFormer "MSDeformableAttention3D" idea), and one softmax runs
 over all L * Z * points_per_anchor points of a head.
 """
-from typing import Optional
+from typing import List, Optional, Tuple
 
 import torch
 
 from tgrip.registry import MODELS
 
 from .ms_deform_attn import (MSDeformAttn, SpatialShapes, _level_sizes, _shape_list,
-                             gather_pixels, head_directions, ms_deform_attn, use_gather_path)
+                             head_directions, ms_deform_attn, use_gather_path)
 
 __all__ = ['MSDeformAttn3D']
 
@@ -49,6 +49,10 @@ class MSDeformAttn3D(MSDeformAttn):
         super().__init__(embed_dims=embed_dims, num_heads=num_heads, num_levels=num_levels,
                          num_points=num_z_anchors * points_per_anchor, value_proj=value_proj,
                          output_proj=output_proj, im2col_step=im2col_step)
+        # one pass: chunks of the spatial cross-attention's queries (6 cameras x ~12 000 queries
+        # x 32 points) were no faster in the paper configuration (0.19-0.21 vs 0.19 s per call,
+        # 2-core AMD EPYC, 1 thread, chunks of 2^15 to 2^18 points)
+        self.gather_chunk_points = None
 
     def _offset_bias(self) -> torch.Tensor:
         dirs = head_directions(self.num_heads)[:, None, None, None, :]
@@ -57,6 +61,37 @@ class MSDeformAttn3D(MSDeformAttn):
         return bias.expand(self.num_heads, self.num_levels, self.num_z_anchors,
                            self.points_per_anchor, 2).reshape(self.num_heads, self.num_levels,
                                                               self.num_points, 2)
+
+    def _weights(self, query: torch.Tensor,
+                 point_mask: Optional[torch.Tensor]) -> torch.Tensor:
+        """(B', Q, M, L, Z K) softmax weights; invalid anchors masked if ``mask_invalid_points``."""
+        bs, num_query, _ = query.shape
+        m, lv, z, k = self.num_heads, self.num_levels, self.num_z_anchors, self.points_per_anchor
+        logits = self.attention_weights(query).view(bs, num_query, m, lv, z, k)
+        if self.mask_invalid_points and point_mask is not None:
+            keep = point_mask[:, :, None, None, :, None]
+            logits = logits.masked_fill(~keep, torch.finfo(logits.dtype).min)
+        weights = logits.view(bs, num_query, m, lv * z * k).softmax(-1)
+        return weights.view(bs, num_query, m, lv, z * k)
+
+    def sampling(self, query: torch.Tensor, reference_points: torch.Tensor,
+                 shapes: List[Tuple[int, int]], point_mask: Optional[torch.Tensor] = None
+                 ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """As :meth:`MSDeformAttn.sampling` with per-anchor reference points (B', Q, Z, 2) and
+        the anchor mask (B', Q, Z); returns (B', Q, M, L, Z K) weights, pixel x, pixel y."""
+        bs, num_query, _ = query.shape
+        m, lv, z, k = self.num_heads, self.num_levels, self.num_z_anchors, self.points_per_anchor
+        weights = self._weights(query, point_mask)
+        off_x, off_y = self.planar_offsets(query)  # (B', Q, M, L, Z K)
+        loc_dtype = torch.promote_types(reference_points.dtype, off_x.dtype)
+        size_x, size_y = _level_sizes(shapes, loc_dtype, query.device)
+        if not isinstance(size_x, float):  # (L, 1) -> (L, 1, 1) over (Z, K)
+            size_x, size_y = size_x[..., None], size_y[..., None]
+        ref = reference_points.to(loc_dtype)[:, :, None, None, :, None, :]  # (B',Q,1,1,Z,1,2)
+        shape = (bs, num_query, m, lv, z, k)
+        pix_x = off_x.to(loc_dtype).view(shape) + (ref[..., 0] * size_x - 0.5)
+        pix_y = off_y.to(loc_dtype).view(shape) + (ref[..., 1] * size_y - 0.5)
+        return weights, pix_x.view(*shape[:4], z * k), pix_y.view(*shape[:4], z * k)
 
     def forward(self, query: torch.Tensor, reference_points: torch.Tensor, value: torch.Tensor,
                 spatial_shapes: SpatialShapes, point_mask: Optional[torch.Tensor] = None,
@@ -82,27 +117,11 @@ class MSDeformAttn3D(MSDeformAttn):
             raise ValueError(f'reference_points has {reference_points.shape[-2]} anchors, '
                              f'expected num_z_anchors={z}')
         v = self.project_value(value, value_padding_mask)
-        logits = self.attention_weights(query).view(bs, num_query, m, lv, z, k)
-        if self.mask_invalid_points and point_mask is not None:
-            keep = point_mask[:, :, None, None, :, None]
-            logits = logits.masked_fill(~keep, torch.finfo(logits.dtype).min)
-        weights = logits.view(bs, num_query, m, lv * z * k).softmax(-1)
-        weights = weights.view(bs, num_query, m, lv, z * k)
         if use_gather_path(v):
-            # pixel coordinates straight from the offsets (in cells), see MSDeformAttn
-            shapes = _shape_list(spatial_shapes)
-            off_x, off_y = self.planar_offsets(query)  # (B', Q, M, L, Z K)
-            loc_dtype = torch.promote_types(reference_points.dtype, off_x.dtype)
-            size_x, size_y = _level_sizes(shapes, loc_dtype, query.device)
-            if not isinstance(size_x, float):  # (L, 1) -> (L, 1, 1) over (Z, K)
-                size_x, size_y = size_x[..., None], size_y[..., None]
-            ref = reference_points.to(loc_dtype)[:, :, None, None, :, None, :]  # (B',Q,1,1,Z,1,2)
-            shape = (bs, num_query, m, lv, z, k)
-            pix_x = off_x.to(loc_dtype).view(shape) + (ref[..., 0] * size_x - 0.5)
-            pix_y = off_y.to(loc_dtype).view(shape) + (ref[..., 1] * size_y - 0.5)
-            out = gather_pixels(v, shapes, pix_x.view(*shape[:4], z * k),
-                                pix_y.view(*shape[:4], z * k), weights)
+            out = self.gather(query, reference_points, v, _shape_list(spatial_shapes),
+                              point_mask if self.mask_invalid_points else None)
         else:
+            weights = self._weights(query, point_mask)
             offsets = self.sampling_offsets(query).view(bs, num_query, m, lv, z, k, 2)
             loc_dtype = torch.promote_types(reference_points.dtype, offsets.dtype)
             offsets = offsets.to(loc_dtype)  # float32 locations even when offsets are bf16

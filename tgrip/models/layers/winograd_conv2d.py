@@ -28,7 +28,8 @@ from torch import Tensor, nn
 
 from tgrip.registry import MODELS
 
-__all__ = ['WinogradConv2d', 'winograd_eligible', 'use_winograd_convs', 'nnpack_available']
+__all__ = ['WinogradConv2d', 'winograd_eligible', 'use_winograd_convs', 'nnpack_available',
+           'nnpack_convolution']
 
 
 _READY = None  # whether NNPACK initialised in this process (None: not asked yet)
@@ -49,10 +50,19 @@ def _pair(value) -> Tuple[int, int]:
     return tuple(value) if isinstance(value, (tuple, list)) else (value, value)
 
 
+def nnpack_convolution(x: Tensor, weight: Tensor, bias, padding) -> Tensor:
+    """NNPACK's Winograd convolution (stride 1): (B, C_in, H, W) -> (B, C_out, H', W')."""
+    if bias is None:  # NNPACK wants a bias vector
+        bias = x.new_zeros(weight.shape[0])
+    return torch._nnpack_spatial_convolution(x.contiguous(), weight, bias,
+                                             list(_pair(padding)), [1, 1])
+
+
 def winograd_eligible(conv: nn.Module) -> bool:
-    """Whether a layer is a plain 3x3 / stride 1 / dilation 1 / one-group ``nn.Conv2d`` with
-    zero padding of at most 2 (a subclass with its own ``forward`` is left alone)."""
-    if type(conv) not in (nn.Conv2d, WinogradConv2d):
+    """Whether a layer is a plain 3x3 / stride 1 / dilation 1 / one-group ``nn.Conv2d`` (or
+    one of ours: :class:`WinogradConv2d` and its subclasses) with zero padding of at most 2 (any
+    other subclass, with its own ``forward``, is left alone)."""
+    if not (type(conv) is nn.Conv2d or isinstance(conv, WinogradConv2d)):
         return False
     return (tuple(conv.kernel_size) == (3, 3) and _pair(conv.stride) == (1, 1)
             and _pair(conv.dilation) == (1, 1) and conv.groups == 1
@@ -83,16 +93,15 @@ class WinogradConv2d(nn.Conv2d):
     def forward(self, x: Tensor) -> Tensor:
         if not self._use_nnpack(x):
             return super().forward(x)
-        bias = self.bias
-        if bias is None:  # NNPACK wants a bias vector
-            bias = x.new_zeros(self.out_channels)
-        return torch._nnpack_spatial_convolution(x.contiguous(), self.weight, bias,
-                                                 list(_pair(self.padding)), [1, 1])
+        return nnpack_convolution(x, self.weight, self.bias, self.padding)
 
 
 def use_winograd_convs(module: nn.Module) -> int:
     """Turn every eligible ``nn.Conv2d`` inside ``module`` into a :class:`WinogradConv2d` in
     place (same parameters and buffers; only the class changes).
+
+    A :class:`~tgrip.models.layers.BNFoldedConv2d` (:func:`~tgrip.models.layers.fold_batch_norms`)
+    that is eligible keeps its class and has its NNPACK path switched on (``nnpack = True``).
 
     Returns:
         int: how many layers were converted.
@@ -104,10 +113,14 @@ def use_winograd_convs(module: nn.Module) -> int:
         raise RuntimeError('WinogradConv2d needs NNPACK (torch.backends.nnpack.is_available() '
                            'is False here: a PyTorch built without it, or a CPU without AVX2 / '
                            'NEON); set model.test_cfg.winograd=False')
+    from .bn_folded_conv2d import BNFoldedConv2d  # here: that module imports this one
     count = 0
     for sub in module.modules():
         if type(sub) is nn.Conv2d and winograd_eligible(sub):
             sub.__class__ = WinogradConv2d
+            count += 1
+        elif isinstance(sub, BNFoldedConv2d) and winograd_eligible(sub) and not sub.nnpack:
+            sub.nnpack = True
             count += 1
     return count
 

@@ -134,7 +134,7 @@ def streaming_step(model, inputs):
 def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                 cfg_options=None, device=None, streaming: bool = True,
                 compiled: bool = False, modes=None, reference: bool = False,
-                winograd: bool = False) -> list:
+                winograd: bool = False, fast_cpu: bool = False) -> list:
     """Parameters, latency and peak memory of the config's model.
 
     Timed modes: ``network`` (full-window forward, no semantic head), ``streaming`` (one
@@ -146,7 +146,10 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     adds the rows of the same model with the per-level reference deformable attention
     (:func:`tgrip.models.layers.ms_deform_attn.reference_attention`); ``winograd`` adds the rows
     of a copy with its 3x3 convolutions on NNPACK's Winograd kernels
-    (:func:`tgrip.models.layers.use_winograd_convs`, what ``test_cfg.winograd=True`` does).
+    (:func:`tgrip.models.layers.use_winograd_convs`, what ``test_cfg.winograd=True`` does);
+    ``fast_cpu`` those of a copy with all three CPU inference rewrites (``test_cfg`` winograd,
+    fold_bn and fast_gelu: also :func:`~tgrip.models.layers.fold_batch_norms` and
+    :func:`~tgrip.models.layers.use_fast_gelu`).
     Every ratio is to the eager ``network`` row of the same precision.
     """
     import contextlib
@@ -188,6 +191,13 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
         fast = copy.deepcopy(model)
         use_winograd_convs(fast)
         variants.append(('winograd', fast, contextlib.nullcontext))
+    if fast_cpu:
+        from tgrip.models.layers import fold_batch_norms, use_fast_gelu, use_winograd_convs
+        fast = copy.deepcopy(model)
+        fold_batch_norms(fast)
+        use_winograd_convs(fast)
+        use_fast_gelu(fast)
+        variants.append(('fast cpu', fast, contextlib.nullcontext))
     if compiled:
         variants.append(('compiled', compile_model(copy.deepcopy(model)),
                          contextlib.nullcontext))

@@ -1,0 +1,58 @@
+"""FastGELUTanh: the tanh GELU computed as x * sigmoid(2u) at inference."""
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from tgrip.models.layers import FastGELUTanh, use_fast_gelu
+
+
+def _gelu64(x):
+    return F.gelu(x.double(), approximate='tanh')
+
+
+def test_equals_the_double_precision_tanh_gelu():
+    torch.manual_seed(0)
+    x = torch.cat([torch.randn(100000) * 3, torch.linspace(-30, 30, 2001),
+                   torch.tensor([0.0, -0.0, 1e-30, -1e-30, 1e4, -1e4])])
+    act = FastGELUTanh()
+    with torch.no_grad():
+        out = act(x)
+        aten = F.gelu(x, approximate='tanh')
+    ref = _gelu64(x)
+    assert out.dtype == torch.float32 and not torch.equal(out, aten)  # the other formula ran
+    # float32 rounding of either formula: ~4 ulp of the value, 1e-6 absolute near 1
+    assert float(((out.double() - ref).abs() / ref.abs().clamp(min=1.0)).max()) < 2e-6
+    assert float(((aten.double() - ref).abs() / ref.abs().clamp(min=1.0)).max()) < 2e-6
+    x_before = x.clone()
+    with torch.no_grad():
+        act(x)
+    assert torch.equal(x, x_before)  # the input is not overwritten
+    with torch.no_grad():  # float64 input: the same formula in float64
+        assert float((act(x.double()) - ref).abs().max()) < 1e-12
+
+
+def test_training_and_low_precision_use_the_aten_gelu():
+    torch.manual_seed(0)
+    x = torch.randn(1000, requires_grad=True)
+    act = FastGELUTanh()
+    out = act(x)
+    assert torch.equal(out, F.gelu(x, approximate='tanh'))
+    out.sum().backward()
+    g = x.grad.clone()
+    x.grad = None
+    F.gelu(x, approximate='tanh').sum().backward()
+    assert torch.equal(g, x.grad)
+    xb = x.detach().bfloat16()
+    with torch.no_grad():
+        assert torch.equal(act(xb), F.gelu(xb, approximate='tanh'))
+
+
+def test_conversion_takes_tanh_gelus_only():
+    from timm.layers import activations as timm_layers  # timm: the backbone's library
+    net = nn.Sequential(nn.GELU(approximate='tanh'), nn.GELU(), timm_layers.GELUTanh(),
+                        nn.Sequential(nn.GELU(approximate='tanh')), nn.SiLU())
+    assert use_fast_gelu(net) == 3
+    assert [type(m).__name__ for m in net] == ['FastGELUTanh', 'GELU', 'FastGELUTanh',
+                                               'Sequential', 'SiLU']
+    assert type(net[3][0]) is FastGELUTanh
+    assert use_fast_gelu(net) == 0
