@@ -110,6 +110,13 @@ def test_only_safe_pairs_are_folded():
         'Conv2d', 'ReLU', 'BatchNorm2d', 'ConvTranspose2d', 'BatchNorm2d', 'BNFoldedConv2d',
         'FoldedBatchNorm2d']
     assert fold_batch_norms(net) == 0  # idempotent
+    # a convolution also used elsewhere (shared) is left alone: there no batch norm follows it
+    shared = nn.Conv2d(4, 4, 1)
+    net = nn.Sequential(nn.Sequential(shared, nn.BatchNorm2d(4)), shared)
+    assert fold_batch_norms(net) == 0 and type(shared) is nn.Conv2d
+    # a shared parent is fine: every use of the convolution is followed by the batch norm
+    block = nn.Sequential(nn.Conv2d(4, 4, 1), nn.BatchNorm2d(4))
+    assert fold_batch_norms(nn.Sequential(block, block)) == 1
 
 
 @pytest.mark.parametrize('winograd_first', [True, False])

@@ -10,6 +10,7 @@ computed from the current parameters at every call, so training (gradients on, w
 unchanged) and later weight updates need nothing else. The folded result differs from the
 unfolded one by float rounding only (~1e-6 of the output's std on the paper backbone; tested).
 """
+from collections import Counter
 from typing import Optional, Tuple
 
 import torch
@@ -65,19 +66,21 @@ class BNFoldedConv2d(WinogradConv2d):
 
 
 def _pairs(module: nn.Module):
-    """(conv, batch norm) pairs where the batch norm's only input is the convolution's output:
-    consecutive children of an ``nn.Sequential``; ``conv`` + ``norm`` of timm's ConvNormAct;
-    ``conv`` + the norm of an mmcv ConvModule whose order starts with ('conv', 'norm')."""
+    """(parent, conv, batch norm) where the batch norm's only input is the convolution's
+    output: consecutive children of an ``nn.Sequential``; ``conv`` + ``norm`` of timm's
+    ConvNormAct; ``conv`` + the norm of an mmcv ConvModule whose order starts with ('conv',
+    'norm')."""
     for parent in module.modules():
         name = type(parent).__name__
         if isinstance(parent, nn.Sequential):
             children = list(parent)
-            yield from zip(children[:-1], children[1:])
+            for conv, bn in zip(children[:-1], children[1:]):
+                yield parent, conv, bn
         elif name == 'ConvNormAct' and hasattr(parent, 'conv') and hasattr(parent, 'norm'):
-            yield parent.conv, parent.norm
+            yield parent, parent.conv, parent.norm
         elif name == 'ConvModule' and tuple(getattr(parent, 'order', ()))[:2] == ('conv', 'norm') \
                 and getattr(parent, 'with_norm', False):
-            yield parent.conv, getattr(parent, parent.norm_name)
+            yield parent, parent.conv, getattr(parent, parent.norm_name)
 
 
 def fold_batch_norms(module: nn.Module) -> int:
@@ -88,9 +91,14 @@ def fold_batch_norms(module: nn.Module) -> int:
     Returns:
         int: how many batch norms were folded.
     """
+    # how often each module is reachable: a convolution or batch norm that is also used outside
+    # this parent (a shared module) is left alone, since elsewhere no batch norm may follow it
+    uses = Counter(id(m) for _, m in module.named_modules(remove_duplicate=False))
     count = 0
-    for conv, bn in list(_pairs(module)):
+    for parent, conv, bn in list(_pairs(module)):
         if type(bn) is not nn.BatchNorm2d or type(conv) not in (nn.Conv2d, WinogradConv2d):
+            continue
+        if not uses[id(conv)] == uses[id(bn)] == uses[id(parent)]:
             continue
         if conv.padding_mode != 'zeros' or conv.out_channels != bn.num_features:
             continue
