@@ -30,7 +30,11 @@ from tgrip.structures import BEVDataSample
 from .utils import ego_motion_vectors, predict_instances
 from .layers import fold_batch_norms, use_fast_gelu, use_winograd_convs
 
-__all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES']
+__all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES', 'INFERENCE_REWRITES']
+
+# the CPU inference rewrites switched on by test_cfg keys, in the order they are applied
+INFERENCE_REWRITES = (('fold_bn', fold_batch_norms), ('winograd', use_winograd_convs),
+                      ('fast_gelu', use_fast_gelu))
 
 # state-dict prefixes of the parts an inference model does not need (tools/export.py drops them;
 # the loss modules hold no state)
@@ -165,8 +169,7 @@ class TGRIP(BaseModel):
         self.frozen_modules = self._check_frozen(frozen_modules)
         for name in self.frozen_modules:
             getattr(self, name).requires_grad_(False)
-        for key, convert in (('fold_bn', fold_batch_norms), ('winograd', use_winograd_convs),
-                             ('fast_gelu', use_fast_gelu)):
+        for key, convert in INFERENCE_REWRITES:
             value = self.test_cfg.get(key, False)
             if not isinstance(value, bool):
                 raise ValueError(f'TGRIP: test_cfg.{key} must be True or False, got {value!r}')

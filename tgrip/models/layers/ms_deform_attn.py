@@ -479,6 +479,15 @@ class MSDeformAttn(nn.Module):
         bs, num_value, _ = value.shape
         return value.view(bs, num_value, self.num_heads, self.embed_dims // self.num_heads)
 
+    def _weights(self, query: torch.Tensor,
+                 point_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+        """(B, Q, M, L, P) attention weights, softmax over the L P points of a head
+        (``point_mask``: unused here, see :class:`MSDeformAttn3D`)."""
+        bs, num_query, _ = query.shape
+        m, lv, p = self.num_heads, self.num_levels, self.num_points
+        weights = self.attention_weights(query).view(bs, num_query, m, lv * p)
+        return weights.softmax(-1).view(bs, num_query, m, lv, p)
+
     def sampling(self, query: torch.Tensor, reference_points: torch.Tensor,
                  shapes: List[Tuple[int, int]], point_mask: Optional[torch.Tensor] = None
                  ) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -495,10 +504,7 @@ class MSDeformAttn(nn.Module):
             (B, Q, M, L, P); pixel = reference W - 0.5 + offset (in cells), straight from the
             offsets (no normalised locations in between).
         """
-        bs, num_query, _ = query.shape
-        m, lv, p = self.num_heads, self.num_levels, self.num_points
-        weights = self.attention_weights(query).view(bs, num_query, m, lv * p)
-        weights = weights.softmax(-1).view(bs, num_query, m, lv, p)
+        weights = self._weights(query, point_mask)
         off_x, off_y = self.planar_offsets(query)  # (B, Q, M, L, P) each
         loc_dtype = torch.promote_types(reference_points.dtype, off_x.dtype)
         size_x, size_y = _level_sizes(shapes, loc_dtype, query.device)
@@ -562,8 +568,7 @@ class MSDeformAttn(nn.Module):
         if use_gather_path(v):
             out = self.gather(query, reference_points, v, _shape_list(spatial_shapes))
         else:
-            weights = self.attention_weights(query).view(bs, num_query, m, lv * p)
-            weights = weights.softmax(-1).view(bs, num_query, m, lv, p)
+            weights = self._weights(query)
             offsets = self.sampling_offsets(query).view(bs, num_query, m, lv, p, 2)
             if reference_points.dim() == 3:
                 reference_points = reference_points[:, :, None, :].expand(-1, -1, lv, -1)

@@ -49,9 +49,10 @@ class MSDeformAttn3D(MSDeformAttn):
         super().__init__(embed_dims=embed_dims, num_heads=num_heads, num_levels=num_levels,
                          num_points=num_z_anchors * points_per_anchor, value_proj=value_proj,
                          output_proj=output_proj, im2col_step=im2col_step)
-        # one pass: chunks of the spatial cross-attention's queries (6 cameras x ~12 000 queries
-        # x 32 points) were no faster in the paper configuration (0.19-0.21 vs 0.19 s per call,
-        # 2-core AMD EPYC, 1 thread, chunks of 2^15 to 2^18 points)
+        # one pass: chunks of the spatial cross-attention's queries (6 cameras x 12 000 queries
+        # x 32 points) were slower in the paper configuration (0.20-0.66 s against 0.19-0.23 s
+        # per call in one pass; scratch timings, 2-core AMD EPYC, 1 thread, chunks of 2^13 to
+        # 2^18 points, over all cameras at once or one camera at a time)
         self.gather_chunk_points = None
 
     def _offset_bias(self) -> torch.Tensor:
@@ -63,7 +64,7 @@ class MSDeformAttn3D(MSDeformAttn):
                                                               self.num_points, 2)
 
     def _weights(self, query: torch.Tensor,
-                 point_mask: Optional[torch.Tensor]) -> torch.Tensor:
+                 point_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
         """(B', Q, M, L, Z K) softmax weights; invalid anchors masked if ``mask_invalid_points``."""
         bs, num_query, _ = query.shape
         m, lv, z, k = self.num_heads, self.num_levels, self.num_z_anchors, self.points_per_anchor

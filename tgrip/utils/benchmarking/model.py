@@ -192,11 +192,10 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
         use_winograd_convs(fast)
         variants.append(('winograd', fast, contextlib.nullcontext))
     if fast_cpu:
-        from tgrip.models.layers import fold_batch_norms, use_fast_gelu, use_winograd_convs
+        from tgrip.models.tgrip import INFERENCE_REWRITES
         fast = copy.deepcopy(model)
-        fold_batch_norms(fast)
-        use_winograd_convs(fast)
-        use_fast_gelu(fast)
+        for _, convert in INFERENCE_REWRITES:  # what TGRIP does with all test_cfg switches on
+            convert(fast)
         variants.append(('fast cpu', fast, contextlib.nullcontext))
     if compiled:
         variants.append(('compiled', compile_model(copy.deepcopy(model)),
