@@ -56,3 +56,23 @@ def test_conversion_takes_tanh_gelus_only():
                                                'Sequential', 'SiLU']
     assert type(net[3][0]) is FastGELUTanh
     assert use_fast_gelu(net) == 0
+
+
+def test_sliced_passes_equal_one_pass():
+    """The CPU loop over slices: any slice size, the last slice short, strided inputs."""
+    torch.manual_seed(0)
+    x = torch.randn(7, 13, 31) * 4  # 2821 elements: 2 full slices of 1000 and one of 821
+    whole, sliced = FastGELUTanh(), FastGELUTanh()
+    sliced.chunk = 1000
+    ref = _gelu64(x)
+    with torch.no_grad():
+        out_whole, out_sliced = whole(x), sliced(x)
+        strided = sliced(x.transpose(0, 2))  # not contiguous: computed on a contiguous copy
+        empty = sliced(torch.empty(0, 5))
+    for out in (out_whole, out_sliced):
+        assert out.shape == x.shape
+        assert float(((out.double() - ref).abs() / ref.abs().clamp(min=1.0)).max()) < 2e-6
+    # elementwise: slicing changes at most the vector / scalar split of a pass (1 ulp)
+    assert torch.allclose(out_sliced, out_whole, rtol=3e-7, atol=1e-7)
+    assert torch.allclose(strided, out_sliced.transpose(0, 2), rtol=3e-7, atol=1e-7)
+    assert empty.shape == (0, 5)

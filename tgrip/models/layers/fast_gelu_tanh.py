@@ -1,10 +1,14 @@
 """The tanh-approximated GELU of inference in fewer operations.
 
 ``0.5 x (1 + tanh(u)) = x * sigmoid(2 u)``, ``u = sqrt(2 / pi) (x + 0.044715 x^3)``: the same
-function, computed with a sigmoid (an exponential) instead of a tanh. On a 2-core AMD EPYC
-(AVX2), 1 thread, a (6, 512, 112, 200) float32 tensor took 0.18-0.20 s against 0.26 s for
-``F.gelu(approximate='tanh')`` (scratch micro-timing, medians of 3); max error against a float64
-GELU 5e-7, as the ATen kernel's 4e-7. EfficientViT's activation is this GELU.
+function, computed with a sigmoid (an exponential) instead of a tanh, in four passes
+(``addcmul`` for ``C1 + C3 x^2``, then ``* x``, ``sigmoid``, ``* x``). On CPU the passes run
+over slices of 2^18 elements, so a slice and its output stay in cache between them and the
+tensor is read from memory once. On a 2-core AMD EPYC (AVX2), 1 thread, (6, 512, 112, 200)
+and (6, 2048, 56, 100) float32 tensors took 0.10-0.12 s against 0.16-0.18 s for the same
+formula in six whole-tensor passes and 0.23 s (second shape) for ``F.gelu(approximate='tanh')``
+(scratch micro-timing, medians of 5); max error against a float64 GELU 5e-7, as the ATen
+kernel's 4e-7. EfficientViT's activation is this GELU.
 """
 import math
 
@@ -28,12 +32,23 @@ class FastGELUTanh(nn.Module):
     Shapes: any -> the same.
     """
 
+    # elements per slice of the CPU loop (1 MiB of float32; 2^17-2^20 measured alike)
+    chunk = 1 << 18
+
     def forward(self, x: Tensor) -> Tensor:
         if torch.is_grad_enabled() or x.dtype not in (torch.float32, torch.float64):
             return F.gelu(x, approximate='tanh')
-        out = x * x
-        out.mul_(_C3).add_(_C1).mul_(x).sigmoid_()
-        return out.mul_(x)
+        x = x.contiguous()
+        out = torch.empty_like(x)
+        c1 = torch.tensor(_C1, dtype=x.dtype, device=x.device)
+        # one slice on accelerators: a Python loop of small kernels would only add launches
+        step = self.chunk if x.device.type == 'cpu' else max(x.numel(), 1)
+        flat_x, flat_out = x.view(-1), out.view(-1)
+        for start in range(0, flat_x.numel(), step):
+            xs, outs = flat_x[start:start + step], flat_out[start:start + step]
+            torch.addcmul(c1, xs, xs, value=_C3, out=outs)  # 2u / x = C1 + C3 x^2
+            outs.mul_(xs).sigmoid_().mul_(xs)
+        return out
 
 
 def _is_tanh_gelu(module: nn.Module) -> bool:
