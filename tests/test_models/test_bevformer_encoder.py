@@ -218,6 +218,25 @@ def test_sca_rebatching_equals_per_camera_dense_loop():
     hits = mask.any(-1).sum(1).clamp(min=1)[..., None]
     expected = query + sca.output_proj(total / hits)
     torch.testing.assert_close(out, expected)
+    # a plan computed once (the encoder shares it between layers) gives the same result
+    plan = SpatialCrossAttention.camera_plan(ref, mask)
+    assert plan['index'].shape == (bs, cams, int(mask.any(-1).sum(-1).max()))
+    assert not plan['slot_ok'][:, 2].any()  # the blind camera has no query
+    assert torch.equal(sca(query, value, shapes, ref, mask, query_pos=pos, plan=plan), out)
+    # gradients reach the query, the value and the weights through the re-batching
+    query.requires_grad_(True)
+    value.requires_grad_(True)
+    sca(query, value, shapes, ref, mask, query_pos=pos).square().sum().backward()
+    total = torch.zeros(bs, nq, 8, dtype=torch.float64)
+    for n in range(cams):
+        o = sca.deformable_attention(query + pos, ref[:, n], value[:, n], shapes,
+                                     point_mask=mask[:, n])
+        total = total + o * mask[:, n].any(-1, keepdim=True)
+    q_grad, v_grad = query.grad.clone(), value.grad.clone()
+    query.grad = value.grad = None
+    (query + sca.output_proj(total / hits)).square().sum().backward()
+    torch.testing.assert_close(q_grad, query.grad)
+    torch.testing.assert_close(v_grad, value.grad)
 
 
 def test_tsa_reads_the_previous_bev_at_the_same_cell():

@@ -316,6 +316,10 @@ class BEVFormerEncoder(nn.Module):
         ref_bev = bev_reference_points(h, w, ref_cam.device, ref_cam.dtype)
         ref_bev = ref_bev[None].expand(bs, -1, -1)
 
+        # The SCA's re-batching depends only on the frame's projections: computed once per frame
+        # and shared by the layers (when they all use SpatialCrossAttention).
+        share_plan = all(isinstance(getattr(layer, 'cross_attn', None), SpatialCrossAttention)
+                         for layer in self.layers)
         outputs, prev = [], None
         for t in range(num_frames):
             past = t < num_frames - 1
@@ -324,9 +328,12 @@ class BEVFormerEncoder(nn.Module):
                 value, shapes = SpatialCrossAttention.flatten_img_feats([f[:, t] for f in feats])
                 query = query0
                 use_cp = use_checkpoint(self, self.with_cp)
+                plan = SpatialCrossAttention.camera_plan(ref_cam[:, t], bev_mask[:, t]) \
+                    if share_plan else None
                 for layer in self.layers:
                     args = (query, (h, w), value, shapes, ref_cam[:, t], bev_mask[:, t])
-                    kwargs = dict(prev_bev=prev, query_pos=pos, reference_points_bev=ref_bev)
+                    kwargs = dict(prev_bev=prev, query_pos=pos, reference_points_bev=ref_bev,
+                                  camera_plan=plan)
                     query = checkpoint_module(layer, *args, **kwargs) if use_cp \
                         else layer(*args, **kwargs)
             outputs.append(query)

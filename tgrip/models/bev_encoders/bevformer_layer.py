@@ -76,7 +76,8 @@ class BEVFormerLayer(nn.Module):
                 spatial_shapes: Sequence[Sequence[int]], reference_points_cam: torch.Tensor,
                 bev_mask: torch.Tensor, prev_bev: Optional[torch.Tensor] = None,
                 query_pos: Optional[torch.Tensor] = None,
-                reference_points_bev: Optional[torch.Tensor] = None) -> torch.Tensor:
+                reference_points_bev: Optional[torch.Tensor] = None,
+                camera_plan: Optional[dict] = None) -> torch.Tensor:
         """
         Args:
             query (Tensor): (B, H*W, C).
@@ -89,6 +90,8 @@ class BEVFormerLayer(nn.Module):
             query_pos (Tensor, optional): (B, H*W, C) or (H*W, C).
             reference_points_bev (Tensor, optional): TSA reference points, see
                 :class:`TemporalSelfAttention`.
+            camera_plan (dict, optional): :meth:`SpatialCrossAttention.camera_plan` of this
+                frame, shared by the encoder's layers (passed on as the SCA's ``plan``).
 
         Returns:
             Tensor: (B, H*W, C).
@@ -96,8 +99,9 @@ class BEVFormerLayer(nn.Module):
         query = self.self_attn(query, bev_shape, prev_bev=prev_bev, query_pos=query_pos,
                                reference_points=reference_points_bev)
         query = self.norms[0](query)
+        extra = {} if camera_plan is None else dict(plan=camera_plan)
         query = self.cross_attn(query, value, spatial_shapes, reference_points_cam, bev_mask,
-                                query_pos=query_pos)
+                                query_pos=query_pos, **extra)
         query = self.norms[1](query)
         query = self.norms[2](query + self.feed_forward(query))
         return query

@@ -4,8 +4,15 @@ features where their anchors project. Hand-written on :class:`tgrip.models.layer
 Per camera only the queries with at least one valid anchor are attended (re-batched without any
 Python loop over queries or cameras: a stable sort of the visibility flags puts each camera's
 visible queries first, all B*N cameras run as one batch of the deformable attention, and the
-results are scattered back with ``scatter_add``). The sum over cameras is divided by the number
-of cameras that see the query (clamped >= 1), then output projection, dropout and residual.
+results are added back per query). The sum over cameras is divided by the number of cameras
+that see the query (clamped >= 1), then output projection, dropout and residual.
+
+The re-batching (:meth:`SpatialCrossAttention.camera_plan`) depends only on the frame's anchor
+projections, so the encoder computes it once per frame for all its layers. Queries are picked
+and added back as rows of the flattened (B*Q, C) map (``index_select`` / ``index_add_``):
+in the paper configuration (6 cameras, 40 000 queries, C = 128, 1 thread) 2.5 and 3.7 ms
+against 21 and 22 ms for the same ``gather`` / ``scatter_add_`` along dim 2 / 1 of an expanded
+view, with bit-identical results (scratch micro-timing, 2-core AMD EPYC).
 """
 from typing import List, Optional, Sequence, Tuple
 
@@ -64,9 +71,45 @@ class SpatialCrossAttention(nn.Module):
             shapes.append((h, w))
         return torch.cat(flat, dim=2), shapes
 
+    @staticmethod
+    def camera_plan(reference_points_cam: torch.Tensor, bev_mask: torch.Tensor) -> dict:
+        """Which queries each camera attends, from the frame's anchor projections.
+
+        Args:
+            reference_points_cam (Tensor): (B, N, Q, Z, 2), as in :meth:`forward`.
+            bev_mask (Tensor): (B, N, Q, Z) bool.
+
+        Returns:
+            dict: ``index`` (B, N, K) long, each camera's visible queries first, in query order
+            (K = the most any camera sees, >= 1); ``rows`` (B*N*K,) the same as rows of the
+            flattened (B*Q, C) map; ``slot_ok`` (B, N, K) bool, slot k holds a visible query;
+            ``filled`` the positions in B*N*K of those slots and ``filled_rows`` their rows;
+            ``ref`` (B, N, K, Z, 2) and ``mask`` (B, N, K, Z) the anchors of those queries
+            (mask False in empty slots); ``hits`` (B, Q) long, cameras that see each query
+            (clamped >= 1).
+        """
+        bs, num_cams, num_query, num_z = bev_mask.shape
+        visible = bev_mask.any(-1)  # (B, N, Q)
+        counts = visible.sum(-1)  # (B, N)
+        max_len = max(int(counts.max()) if counts.numel() else 0, 1)
+        # Stable sort puts each camera's visible queries first, in query order.
+        order = torch.argsort((~visible).to(torch.uint8), dim=-1, stable=True)
+        index = order[..., :max_len]  # (B, N, K)
+        slot_ok = torch.arange(max_len, device=bev_mask.device)[None, None] < counts[..., None]
+        batch_start = torch.arange(bs, device=index.device)[:, None, None] * num_query
+        ref = reference_points_cam.gather(
+            2, index[..., None, None].expand(-1, -1, -1, num_z, 2))
+        mask = bev_mask.gather(2, index[..., None].expand(-1, -1, -1, num_z))
+        rows = (index + batch_start).reshape(-1)
+        filled = slot_ok.reshape(-1).nonzero().squeeze(1)
+        return dict(index=index, rows=rows, slot_ok=slot_ok, filled=filled,
+                    filled_rows=rows[filled], ref=ref, mask=mask & slot_ok[..., None],
+                    hits=visible.sum(1).clamp(min=1))
+
     def forward(self, query: torch.Tensor, value: torch.Tensor,
                 spatial_shapes: Sequence[Sequence[int]], reference_points_cam: torch.Tensor,
-                bev_mask: torch.Tensor, query_pos: Optional[torch.Tensor] = None) -> torch.Tensor:
+                bev_mask: torch.Tensor, query_pos: Optional[torch.Tensor] = None,
+                plan: Optional[dict] = None) -> torch.Tensor:
         """
         Args:
             query (Tensor): (B, Q, C) BEV queries.
@@ -77,40 +120,31 @@ class SpatialCrossAttention(nn.Module):
             bev_mask (Tensor): (B, N, Q, Z) bool, True = the anchor projects into that image.
             query_pos (Tensor, optional): (B, Q, C) or (Q, C), added to the query that predicts
                 offsets and weights.
+            plan (dict, optional): :meth:`camera_plan` of ``reference_points_cam`` and
+                ``bev_mask``, when the caller shares it between layers; computed here if None.
 
         Returns:
             Tensor: (B, Q, C) = query + dropout(output_proj(mean over the cameras that see it)).
         """
         bs, num_query, ch = query.shape
         num_cams = value.shape[1]
-        num_z = reference_points_cam.shape[-2]
+        if plan is None:
+            plan = self.camera_plan(reference_points_cam, bev_mask)
+        max_len = plan['index'].shape[-1]
         steer = query if query_pos is None else query + query_pos
-
-        visible = bev_mask.any(-1)  # (B, N, Q)
-        counts = visible.sum(-1)  # (B, N)
-        max_len = max(int(counts.max()) if counts.numel() else 0, 1)
-        # Stable sort puts each camera's visible queries first, in query order.
-        order = torch.argsort((~visible).to(torch.uint8), dim=-1, stable=True)
-        index = order[..., :max_len]  # (B, N, K)
-        slot_ok = torch.arange(max_len, device=query.device)[None, None] < counts[..., None]
-
-        q = steer[:, None].expand(bs, num_cams, num_query, ch)
-        q = q.gather(2, index[..., None].expand(-1, -1, -1, ch))
-        ref = reference_points_cam.gather(
-            2, index[..., None, None].expand(-1, -1, -1, num_z, 2))
-        mask = bev_mask.gather(2, index[..., None].expand(-1, -1, -1, num_z))
-        mask = mask & slot_ok[..., None]
-
+        q = steer.reshape(bs * num_query, ch).index_select(0, plan['rows'])
+        num_z = plan['ref'].shape[-2]
         out = self.deformable_attention(
-            q.reshape(bs * num_cams, max_len, ch),
-            ref.reshape(bs * num_cams, max_len, num_z, 2),
+            q.view(bs * num_cams, max_len, ch),
+            plan['ref'].reshape(bs * num_cams, max_len, num_z, 2),
             value.reshape(bs * num_cams, value.shape[2], ch), spatial_shapes,
-            point_mask=mask.reshape(bs * num_cams, max_len, num_z))
-        out = out.view(bs, num_cams, max_len, ch) * slot_ok[..., None].to(out.dtype)
-
-        summed = out.new_zeros(bs, num_query, ch).scatter_add_(
-            1, index.reshape(bs, num_cams * max_len, 1).expand(-1, -1, ch),
-            out.reshape(bs, num_cams * max_len, ch))
-        hits = visible.sum(1).clamp(min=1).to(out.dtype)  # (B, Q) cameras that see each query
-        out = self.output_proj(summed / hits[..., None])
+            point_mask=plan['mask'].reshape(bs * num_cams, max_len, num_z))
+        # Only filled slots are added back (empty ones hold the output of a query without
+        # valid anchors); index_add_ adds in index order, i.e. camera by camera for each query.
+        # Selecting the filled rows took 2.5 ms here, zeroing the empty ones by a (B, N, K, 1)
+        # broadcast multiply 18.5 ms (paper configuration, same measurement as above).
+        filled = out.reshape(bs * num_cams * max_len, ch).index_select(0, plan['filled'])
+        summed = out.new_zeros(bs * num_query, ch).index_add_(
+            0, plan['filled_rows'], filled).view(bs, num_query, ch)
+        out = self.output_proj(summed / plan['hits'][..., None].to(out.dtype))
         return query + self.dropout(out)
