@@ -1,6 +1,6 @@
 # Demo, stage 1: the baseline (tiny TGRIP, no semantic head) on the generated demo dataroot, on a
-# CPU in about 3 minutes. `make demo` runs it after building the data; by hand:
-#     python tools/make_demo_data.py --out data/demo --skip-existing
+# CPU in about 1-2 minutes. `make demo` runs it after building the data; by hand:
+#     python tools/make_demo_data.py --out data/demo --scenes 7 --skip-existing
 #     python tools/create_data.py --data-root data/demo --version v1.0-mini
 #     python tools/train.py configs/demo/demo_baseline.py   # -> work_dirs/demo_baseline/stage1.pth
 #     python tools/test.py configs/demo/demo_baseline.py work_dirs/demo_baseline/stage1.pth

@@ -41,8 +41,13 @@ semantic_teacher = dict(center=0.5)
 # The head is wider and deeper than tgrip_tiny's (64 channels, 2 residual blocks: a 9-cell
 # receptive field sees a whole bus, 11 m) so that the footprint can tell the classes apart.
 # Its loss is the paper's: SemanticCosineLoss over the cells with a target.
+# frozen_modules: the image backbone and neck keep stage 1's weights (and batch-norm statistics);
+# the BEV encoder, the temporal module and the heads learn. From the demo's stage 1 (AMD EPYC,
+# 2026-12-22; README, "Demo sizing"): frozen, stage 2 takes 96 s instead of 110 s, top-1 63.37 %
+# (truck 84.5, bus 100) against 64.07 % (87.8, 98.1) with everything trained; frozen with the
+# seeds 1 / 2: 62.67 / 61.72 % (trucks 90.5 / 87.8 %, buses 100 %).
 model = dict(semantic_head=dict(_base_.semantic_head, hidden_channels=64, num_blocks=2),
-             test_cfg=dict(semantic=True))
+             frozen_modules=('backbone', 'neck'), test_cfg=dict(semantic=True))
 
 # as demo_baseline.py (no BEV rigid augmentation), plus the teacher targets of the present frame
 # with the paper's zero background (Algorithm 1: background cells carry no target, so the loss

@@ -1,5 +1,6 @@
-"""weighted_row_sum: the deformable attention's gather with its own (sort-free) backward equals
-``F.embedding_bag``'s forward and gradients, in chunks and with duplicate rows."""
+"""weighted_row_sum: the deformable attention's gather with its own backward equals
+``F.embedding_bag``'s forward and gradients: the CPU's sorted / sampled formulation and the
+chunked one of other devices, with duplicate rows and rows nobody reads."""
 import pytest
 import torch
 import torch.nn.functional as F
@@ -18,11 +19,16 @@ def case(rows=50, dims=5, bags=300, taps=7, dtype=torch.float64, index_dtype=tor
     return table, index, weights, grad
 
 
-@pytest.mark.parametrize('chunk', [1 << 22, 64])  # one chunk / many (64 elements: 1 bag each)
+# sorted: the CPU path (sort + embedding_bag, sampled_addmm); chunked in one chunk / many (64
+# elements: 1 bag each), the path of other devices and half precision
+@pytest.mark.parametrize('path,chunk', [('sorted', 1 << 22), ('chunked', 1 << 22),
+                                        ('chunked', 64)])
 @pytest.mark.parametrize('index_dtype', [torch.int32, torch.int64])
-def test_matches_embedding_bag_forward_and_gradients(monkeypatch, chunk, index_dtype):
+def test_matches_embedding_bag_forward_and_gradients(monkeypatch, path, chunk, index_dtype):
     monkeypatch.setattr(wrs, '_CHUNK_ELEMENTS', chunk)
+    monkeypatch.setattr(wrs, '_SORTED', path == 'sorted')
     table, index, weights, grad = case(index_dtype=index_dtype)
+    index[index == 7] = 8  # row 7 is read by no tap: its gradient is zero
     out = weighted_row_sum(table, index, weights)
     ref = F.embedding_bag(index, table, mode='sum', per_sample_weights=weights)
     assert out.grad_fn is not None and 'WeightedRowSum' in type(out.grad_fn).__name__
@@ -35,6 +41,20 @@ def test_matches_embedding_bag_forward_and_gradients(monkeypatch, chunk, index_d
     by_hand = torch.zeros_like(table).index_add_(
         0, index.reshape(-1).long(), (weights[..., None] * grad[:, None]).reshape(-1, 5))
     assert torch.allclose(got[0], by_hand, atol=1e-12)
+    assert not got[0][7].any() and got[0][8].abs().sum() > 0
+
+
+def test_sorted_path_float32(monkeypatch):
+    """float32 (the dtype training uses) through the CPU path against the chunked one."""
+    table, index, weights, grad = case(rows=300, dims=32, bags=2000, taps=16,
+                                       dtype=torch.float32)
+    grads = {}
+    for sorted_path in (True, False):
+        monkeypatch.setattr(wrs, '_SORTED', sorted_path)
+        out = weighted_row_sum(table, index, weights)
+        grads[sorted_path] = torch.autograd.grad(out, (table, weights), grad)
+    for a, b in zip(grads[True], grads[False]):
+        assert torch.allclose(a, b, rtol=1e-5, atol=1e-5)
 
 
 def test_gradcheck_and_partial_gradients():

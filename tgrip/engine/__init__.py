@@ -11,9 +11,10 @@ import mmengine.optim  # noqa: F401
 
 from .hooks import (BEVVisualizationHook, CheckpointGuardHook, RandomStateHook,
                     RankZeroLoggerHook, StageCheckpointHook, add_checkpoint_guard)
+from .optimizers import FrozenAwareOptimWrapperConstructor
 from .schedulers import ParamwiseOneCycleLR
 from .worker_seeding import seed_worker_from_torch
 
 __all__ = ['RandomStateHook', 'StageCheckpointHook', 'BEVVisualizationHook',
            'RankZeroLoggerHook', 'seed_worker_from_torch', 'CheckpointGuardHook',
-           'add_checkpoint_guard', 'ParamwiseOneCycleLR']
+           'add_checkpoint_guard', 'ParamwiseOneCycleLR', 'FrozenAwareOptimWrapperConstructor']

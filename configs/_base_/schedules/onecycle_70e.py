@@ -4,8 +4,10 @@
 max_epochs = 70
 lr = 3e-4
 
+# FrozenAwareOptimWrapperConstructor: mmengine's default one, with a single log line for the
+# parameters of `model.frozen_modules` instead of a warning per tensor.
 optim_wrapper = dict(
-    type='OptimWrapper',
+    type='OptimWrapper', constructor='FrozenAwareOptimWrapperConstructor',
     optimizer=dict(type='AdamW', lr=lr, weight_decay=1e-7),
     clip_grad=dict(max_norm=5.0, norm_type=2))
 

@@ -1,15 +1,25 @@
-"""``out[n] = sum_t weights[n, t] * table[index[n, t]]`` with a backward that does not sort.
+"""``out[n] = sum_t weights[n, t] * table[index[n, t]]`` with a faster backward than the built-in.
 
 The forward is ``F.embedding_bag(mode='sum', per_sample_weights=...)`` (one fused gather). Its
-built-in CPU backward for the table sorts the indices to group duplicates (``aten::sort`` +
-``_embedding_bag_dense_backward``: 37 % of the self time in one torch.profiler run of a demo
-training step on a 2-core Intel Xeon; ``tools/benchmark.py --gather-backward`` times both).
-Here the table gradient is one ``index_add_`` of the weighted output gradients (duplicates
-simply accumulate) and the weight gradient one gather and row-wise dot product, both in chunks
-of bags so that the (bags, taps, D) intermediate stays small at the paper's grid. Used by
+built-in CPU backward for the table (``aten::sort`` + ``_embedding_bag_dense_backward``) took
+37 % of the self time in one torch.profiler run of a demo training step on a 2-core Intel Xeon
+(``tools/benchmark.py --gather-backward`` times both). Here, on the CPU in float32 / float64:
+
+* the table gradient sorts the flat indices once and sums the weighted output gradients of each
+  row's readers with a second ``F.embedding_bag`` (one bag per table row), which runs in
+  parallel; a single-threaded ``index_add_`` of the (bags x taps, D) products was about 1.7x
+  slower at the demo's sizes (6400 x 32 and 8664 x 16 taps of 32 channels, 2-core AMD EPYC);
+* the weight gradient ``<table[index[n, t]], grad_out[n]>`` is a sampled dense-dense product,
+  ``torch.sparse.sampled_addmm`` on the CSR pattern that ``index`` already is (row n holds the
+  columns ``index[n]``): about 5x faster there than gathering the rows for a batched dot product.
+
+Other devices and dtypes (``sampled_addmm`` takes no bfloat16 / float16 on the CPU) keep the
+chunked ``index_add_`` / gather + ``bmm`` formulation, in chunks of bags so that the
+(bags, taps, D) intermediate stays small at the paper's grid. Used by
 :func:`tgrip.models.layers.gather_pixels`.
 """
 import contextlib
+import warnings
 
 import torch
 import torch.nn.functional as F
@@ -20,6 +30,8 @@ __all__ = ['weighted_row_sum', 'WeightedRowSum', 'builtin_backward']
 # elements of one chunk's (bags, taps, D) intermediate: 4 M float32 = 16 MB
 _CHUNK_ELEMENTS = 1 << 22
 _BUILTIN = False  # True inside ``builtin_backward()``
+_SORTED = True  # False: the chunked formulation on the CPU too (tests compare both)
+_SPARSE_DTYPES = (torch.float32, torch.float64)  # what sampled_addmm takes on the CPU
 
 
 class WeightedRowSum(torch.autograd.Function):
@@ -35,25 +47,65 @@ class WeightedRowSum(torch.autograd.Function):
     def backward(ctx, grad_out):
         table, index, weights = ctx.saved_tensors
         need_table, _, need_weights = ctx.needs_input_grad
-        bags, taps = index.shape
-        dims = table.shape[1]
         grad_out = grad_out.contiguous()
-        grad_table = torch.zeros_like(table) if need_table else None
-        grad_weights = torch.empty_like(weights) if need_weights else None
-        step = max(1, _CHUNK_ELEMENTS // max(1, taps * dims))
-        for start in range(0, bags, step):
-            stop = min(bags, start + step)
-            g = grad_out[start:stop]  # (c, D)
-            # int64: index_add_ with int32 indices took 3.5x as long (one micro-timing on the
-            # Xeon, torch 2.14)
-            rows = index[start:stop].reshape(-1).long()  # (c taps,)
-            if need_table:
-                src = weights[start:stop, :, None] * g[:, None, :]  # (c, taps, D)
-                grad_table.index_add_(0, rows, src.view(-1, dims))
-            if need_weights:
-                picked = table.index_select(0, rows).view(stop - start, taps, dims)
-                grad_weights[start:stop] = torch.bmm(picked, g[:, :, None]).squeeze(-1)
+        if _SORTED and grad_out.device.type == 'cpu' and grad_out.dtype in _SPARSE_DTYPES:
+            grad_table = (_table_grad_sorted(index, weights, grad_out, table.shape[0])
+                          if need_table else None)
+            grad_weights = _weight_grad_sampled(table, index, grad_out) if need_weights else None
+        else:
+            grad_table, grad_weights = _grads_chunked(table, index, weights, grad_out,
+                                                      need_table, need_weights)
         return grad_table, None, grad_weights
+
+
+def _table_grad_sorted(index, weights, grad_out, rows):
+    """(R, D) table gradient: row r sums ``weights[n, t] * grad_out[n]`` over the taps (n, t)
+    that read it. The sorted flat indices give each row its run of readers; one embedding_bag
+    with these runs as bags sums them (an empty run gives a zero row)."""
+    taps = index.shape[1]
+    sorted_rows, order = torch.sort(index.reshape(-1))
+    counts = torch.bincount(sorted_rows, minlength=rows)
+    starts = counts.cumsum(0) - counts  # (R,) int64: where each row's run begins
+    readers = torch.div(order, taps, rounding_mode='floor')  # the bag n of each sorted tap
+    return F.embedding_bag(readers, grad_out, starts, mode='sum',
+                           per_sample_weights=weights.reshape(-1).index_select(0, order))
+
+
+def _weight_grad_sampled(table, index, grad_out):
+    """(N, T) weight gradient ``<table[index[n, t]], grad_out[n]>``: the entries of
+    ``grad_out @ table.T`` at the (n, index[n, t]) of a CSR pattern (duplicates allowed)."""
+    bags, taps = index.shape
+    cols = index.reshape(-1)
+    crow = torch.arange(0, bags * taps + 1, taps, dtype=cols.dtype, device=cols.device)
+    values = torch.zeros(cols.numel(), dtype=grad_out.dtype, device=grad_out.device)
+    with warnings.catch_warnings():  # some torch versions call sparse CSR beta
+        warnings.simplefilter('ignore', UserWarning)
+        pattern = torch.sparse_csr_tensor(crow, cols, values, (bags, table.shape[0]),
+                                          check_invariants=False)
+        out = torch.sparse.sampled_addmm(pattern, grad_out, table.t(), beta=0.0)
+    return out.values().view(bags, taps)
+
+
+def _grads_chunked(table, index, weights, grad_out, need_table, need_weights):
+    """Both gradients by ``index_add_`` and a row gather + ``bmm``, in chunks of bags."""
+    bags, taps = index.shape
+    dims = table.shape[1]
+    grad_table = torch.zeros_like(table) if need_table else None
+    grad_weights = torch.empty_like(weights) if need_weights else None
+    step = max(1, _CHUNK_ELEMENTS // max(1, taps * dims))
+    for start in range(0, bags, step):
+        stop = min(bags, start + step)
+        g = grad_out[start:stop]  # (c, D)
+        # int64: index_add_ with int32 indices took 3.5x as long (one micro-timing on the
+        # Xeon, torch 2.14)
+        rows = index[start:stop].reshape(-1).long()  # (c taps,)
+        if need_table:
+            src = weights[start:stop, :, None] * g[:, None, :]  # (c, taps, D)
+            grad_table.index_add_(0, rows, src.view(-1, dims))
+        if need_weights:
+            picked = table.index_select(0, rows).view(stop - start, taps, dims)
+            grad_weights[start:stop] = torch.bmm(picked, g[:, :, None]).squeeze(-1)
+    return grad_table, grad_weights
 
 
 def weighted_row_sum(table: torch.Tensor, index: torch.Tensor,
