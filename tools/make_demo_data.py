@@ -9,6 +9,7 @@ Works from any working directory.
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
+import os
 import sys
 
 from tgrip.datasets.synthetic import (demo_args, generate_demo_dataroot,
@@ -31,6 +32,9 @@ def parse_args(argv=None):
     mode.add_argument('--skip-existing', action='store_true',
                       help='do nothing if --out already holds a demo dataroot made with the '
                            'same arguments (an error if it was made with other ones)')
+    p.add_argument('--workers', type=int, default=min(4, os.cpu_count() or 1),
+                   help='processes that render scenes side by side; the files do not depend '
+                        'on it (default: min(4, CPUs))')
     p.add_argument('--quiet', action='store_true', help='print nothing but errors')
     return p.parse_args(argv)
 
@@ -51,7 +55,8 @@ def main(argv=None) -> int:
     try:
         s = generate_demo_dataroot(args.out, scenes=args.scenes, samples=args.samples,
                                    seed=args.seed, image_scale=args.image_scale,
-                                   force=args.force, verbose=not args.quiet)
+                                   force=args.force, verbose=not args.quiet,
+                                   workers=args.workers)
     except (ValueError, FileExistsError) as e:
         print(f'make_demo_data.py: error: {e}', file=sys.stderr)
         return 2

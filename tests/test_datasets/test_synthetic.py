@@ -4,6 +4,7 @@ Geometry checks are independent of the renderer: boxes come from the devkit
 (``get_sample_data`` / ``view_points``) and occlusion is judged from projected box hulls.
 """
 import hashlib
+import json
 import importlib.util
 import os
 import os.path as osp
@@ -300,8 +301,11 @@ def test_visibility_token_thresholds():
 
 # --- 4. determinism ------------------------------------------------------------------------------
 def test_same_seed_same_bytes_other_seed_differs(generated, tmp_path):
-    again = generate_demo_dataroot(str(tmp_path / 'again'), **ARGS)
+    # the same bytes again, the two scenes rendered by two worker processes this time
+    again = generate_demo_dataroot(str(tmp_path / 'again'), **ARGS, workers=2)
     assert _tree_hashes(generated[0]) == _tree_hashes(again['out'])
+    assert {k: v for k, v in again.items() if k not in ('out', 'seconds')} == \
+        {k: v for k, v in generated[1].items() if k not in ('out', 'seconds')}
     tiny = dict(scenes=1, samples=2, image_scale=0.1)        # a cheap pair for the seed check
     h0 = _tree_hashes(generate_demo_dataroot(str(tmp_path / 's0'), seed=0, **tiny)['out'])
     h1 = _tree_hashes(generate_demo_dataroot(str(tmp_path / 's1'), seed=1, **tiny)['out'])
@@ -311,6 +315,18 @@ def test_same_seed_same_bytes_other_seed_differs(generated, tmp_path):
     jpgs0 = {h for p, h in h0.items() if p.endswith('.jpg')}
     assert jpgs0 and not jpgs0 & {h for p, h in h1.items() if p.endswith('.jpg')}
     assert sorted(os.listdir(tmp_path)) == ['again', 's0', 's1']      # no temporary folders
+
+
+def test_workers_merge_in_scene_order(tmp_path):
+    """5 scenes, 4 of them in one location (one map record built from the drivable masks of
+    scenes rendered by different workers): the files do not depend on the worker count."""
+    tiny = dict(scenes=5, samples=2, image_scale=0.1)
+    one = generate_demo_dataroot(str(tmp_path / 'one'), **tiny, workers=1)
+    three = generate_demo_dataroot(str(tmp_path / 'three'), **tiny, workers=3)
+    assert _tree_hashes(one['out']) == _tree_hashes(three['out'])
+    with open(osp.join(three['out'], 'v1.0-mini', 'map.json')) as f:
+        maps = json.load(f)
+    assert sorted(len(m['log_tokens']) for m in maps) == [1, 4]
 
 
 # --- 5. content and links ------------------------------------------------------------------------
@@ -385,7 +401,7 @@ def test_split_sizes():
 
 @pytest.mark.parametrize('kwargs', [dict(scenes=0), dict(scenes=11), dict(samples=1),
                                     dict(samples=41), dict(image_scale=0.0), dict(image_scale=2),
-                                    dict(seed=-1), dict(scenes=2.0)])
+                                    dict(seed=-1), dict(scenes=2.0), dict(workers=0)])
 def test_bad_arguments(tmp_path, kwargs):
     with pytest.raises(ValueError):
         generate_demo_dataroot(str(tmp_path / 'x'), **kwargs)

@@ -9,6 +9,7 @@ half-written dataroot.
 """
 import datetime
 import json
+import multiprocessing as mp
 import os
 import os.path as osp
 import shutil
@@ -108,7 +109,7 @@ def _log_name(location: str, t0_us: int):
 
 def generate_demo_dataroot(out: str, scenes: int = 4, samples: int = 12, seed: int = 0,
                            image_scale: float = 0.5, force: bool = False,
-                           verbose: bool = False) -> dict:
+                           verbose: bool = False, workers: int = 1) -> dict:
     """Write a synthetic nuScenes ``v1.0-mini`` dataroot to ``out``.
 
     Args:
@@ -120,6 +121,9 @@ def generate_demo_dataroot(out: str, scenes: int = 4, samples: int = 12, seed: i
         image_scale: camera resolution / 1600x900 in [0.1, 1] (intrinsics scaled alike).
         force: replace an existing dataroot at ``out``.
         verbose: print one line per scene.
+        workers: processes that render scenes side by side (each scene has its own random
+            streams and files; the records are merged in scene order, so the files are the
+            same for any number of workers).
 
     Returns a summary dict: 'out', 'version', 'scenes' ({'train': [...], 'val': [...]}),
     'samples', 'sample_data', 'annotations', 'annotations_by_category', 'visibility_counts',
@@ -128,6 +132,8 @@ def generate_demo_dataroot(out: str, scenes: int = 4, samples: int = 12, seed: i
     'scene', 'key', 'colors' (signature RGB colours, base first)}}).
     """
     _check_args(scenes, samples, seed, image_scale)
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(f'workers must be an int >= 1, got {workers!r}')
     image_scale = float(image_scale)
     out = osp.abspath(osp.expanduser(str(out)))
     replace = _prepare_out(out, force)
@@ -137,7 +143,7 @@ def generate_demo_dataroot(out: str, scenes: int = 4, samples: int = 12, seed: i
         shutil.rmtree(tmp)
     os.makedirs(tmp)
     try:
-        summary = _generate(tmp, scenes, samples, seed, image_scale, verbose)
+        summary = _generate(tmp, scenes, samples, seed, image_scale, verbose, workers)
         if replace:
             old = f'{out}.old-{os.getpid()}'
             os.rename(out, old)
@@ -154,15 +160,29 @@ def generate_demo_dataroot(out: str, scenes: int = 4, samples: int = 12, seed: i
 
 
 def _generate(root: str, scenes: int, samples: int, seed: int, image_scale: float,
-              verbose: bool) -> dict:
+              verbose: bool, workers: int = 1) -> dict:
     names = split_scene_names(scenes)
     w = _DatarootWriter(root, samples, seed, image_scale)
-    for si, name in enumerate(names['train'] + names['val']):
-        t_scene = time.time()
-        n_agents = w.scene(si, name)
-        if verbose:
-            print(f'  {name}: {samples} samples, {n_agents} agents, '
-                  f'{time.time() - t_scene:.1f} s')
+    jobs = [(root, samples, seed, image_scale, si, name)
+            for si, name in enumerate(names['train'] + names['val'])]
+    workers = min(workers, len(jobs))
+    if workers == 1:
+        parts = map(_scene_part, jobs)
+    else:
+        # spawn: a forked child could inherit a parent's busy OpenCV / OpenMP thread pools
+        # (tests generate several dataroots in one process); this module imports in ~0.2 s
+        pool = mp.get_context('spawn').Pool(workers)
+        parts = pool.imap(_scene_part, jobs)  # in scene order
+    try:
+        for (_, _, _, _, si, name), part in zip(jobs, parts):
+            w.merge(part)
+            if verbose:
+                print(f'  {name}: {samples} samples, {part["agents"]} agents, '
+                      f'{part["seconds"]:.1f} s')
+    finally:
+        if workers > 1:
+            pool.terminate()
+            pool.join()
     w.finish(demo_args(scenes, samples, seed, image_scale))
     return {
         'version': VERSION, 'scenes': names, 'samples': scenes * samples,
@@ -181,7 +201,8 @@ class _DatarootWriter:
 
     CHANNELS = CAMERA_CHANNELS + (LIDAR_CHANNEL,)
 
-    def __init__(self, root: str, samples: int, seed: int, image_scale: float):
+    def __init__(self, root: str, samples: int, seed: int, image_scale: float,
+                 make_dirs: bool = True):
         self.root, self.samples, self.seed, self.scale = root, samples, seed, image_scale
         self.tables = Tables()
         self.width, self.height = image_size(image_scale)
@@ -189,8 +210,10 @@ class _DatarootWriter:
         for ch in self.CHANNELS:
             self.tables.add('sensor', token=Tables.sensor_token(ch), channel=ch,
                             modality=RIG[ch].modality)
-            os.makedirs(osp.join(root, 'samples', ch))
-        os.makedirs(osp.join(root, 'maps'))
+            if make_dirs:
+                os.makedirs(osp.join(root, 'samples', ch))
+        if make_dirs:
+            os.makedirs(osp.join(root, 'maps'))
         self.R_el = quat_to_matrix(RIG[LIDAR_CHANNEL].rotation)
         self.t_el = np.asarray(RIG[LIDAR_CHANNEL].translation)
         self.by_category: Counter = Counter()
@@ -202,6 +225,21 @@ class _DatarootWriter:
 
     def tok(self, *key) -> str:
         return make_token(self.seed, *key)
+
+    def merge(self, part: dict) -> None:
+        """Add what :func:`_scene_part` recorded for one scene (call in scene order)."""
+        for table, rows in part['rows'].items():
+            self.tables.tables[table].extend(rows)
+        self.by_category.update(part['by_category'])
+        self.vis_counts.update(part['vis_counts'])
+        self.instances.update(part['instances'])
+        self.fully_hidden.extend(part['fully_hidden'])
+        for location, entry in part['maps'].items():
+            mine = self.maps.setdefault(location, {'logs': [], 'masks': []})
+            mine['logs'].extend(entry['logs'])
+            mine['masks'].extend(entry['masks'])
+        self.n_images += part['n_images']
+        self.n_sweeps += part['n_sweeps']
 
     def scene(self, si: int, name: str) -> int:
         """Simulate, render and record scene number ``si``; returns its number of agents."""
@@ -343,6 +381,21 @@ class _DatarootWriter:
         with open(osp.join(self.root, ARGS_FILE), 'w', encoding='utf-8') as f:
             json.dump(args, f, indent=1, sort_keys=True)
             f.write('\n')
+
+
+def _scene_part(job) -> dict:
+    """Simulate, render and write one scene's files; returns its table records and counts
+    for :meth:`_DatarootWriter.merge` (runs in a worker process when ``workers > 1``)."""
+    root, samples, seed, image_scale, si, name = job
+    start = time.time()
+    w = _DatarootWriter(root, samples, seed, image_scale, make_dirs=False)
+    before = {table: len(rows) for table, rows in w.tables.tables.items()}
+    agents = w.scene(si, name)
+    return {'rows': {table: rows[before[table]:] for table, rows in w.tables.tables.items()},
+            'by_category': w.by_category, 'vis_counts': w.vis_counts,
+            'instances': w.instances, 'fully_hidden': w.fully_hidden, 'maps': w.maps,
+            'n_images': w.n_images, 'n_sweeps': w.n_sweeps, 'agents': agents,
+            'seconds': time.time() - start}
 
 
 def _map_mask(masks) -> np.ndarray:
