@@ -91,8 +91,8 @@ def parse_args(argv=None):
                         'without activation checkpointing (with_cp)')
     parser.add_argument('--gather-backward', action='store_true',
                         help='--model: one training step with the deformable attention\'s '
-                        'sort-free gather backward and with F.embedding_bag\'s own, '
-                        'interleaved over --repeats rounds')
+                        'gather backward (default and chunked) and with F.embedding_bag\'s '
+                        'own, interleaved over --repeats rounds')
     parser.add_argument('--threads', type=int, default=None,
                         help='torch intra-op threads (default: torch\'s); 1 gives stable CPU '
                         'figures on a shared machine')

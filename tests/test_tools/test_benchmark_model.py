@@ -61,20 +61,25 @@ def test_train_step_rows_with_and_without_checkpointing(tmp_path):
     assert 'with_cp=True' in format_table(rows)
 
 
-def test_gather_backward_rows_interleave_both_backwards(tmp_path, monkeypatch):
-    """--gather-backward: both variants timed in alternation; the sort-free one really runs
-    its own backward and the baseline F.embedding_bag's (calls counted, not timed)."""
+def test_gather_backward_rows_interleave_the_backwards(tmp_path, monkeypatch):
+    """--gather-backward: the three variants timed in alternation; the row-sum ones really run
+    their own backward (sorted, then chunked) and the baseline F.embedding_bag's (calls
+    counted, not timed)."""
     import tgrip.models.layers.weighted_row_sum as wrs
     from tgrip.utils.benchmarking import bench_gather_backward, format_table
     calls = []
     original = wrs.WeightedRowSum.backward
     monkeypatch.setattr(wrs.WeightedRowSum, 'backward', staticmethod(
-        lambda ctx, grad: calls.append(wrs._BUILTIN) or original(ctx, grad)))
+        lambda ctx, grad: calls.append((wrs._BUILTIN, wrs._SORTED)) or original(ctx, grad)))
     rows = bench_gather_backward(DEMO_TGRIP, repeats=1, device='cpu', cfg_options={
         'test_dataloader.dataset.data_root': f'{tmp_path}/'})
-    assert [r['gather'] for r in rows] == ['row-sum backward (default)', 'embedding_bag backward']
-    # the sort-free backward ran, and never inside the baseline's builtin_backward context
-    assert calls and not any(calls)
+    assert [r['gather'] for r in rows] == [
+        'row-sum backward (default)', 'embedding_bag backward',
+        'row-sum backward, chunked index_add_ (other devices)']
+    # our backward ran sorted and chunked, and never inside the builtin_backward context
+    assert calls and not any(builtin for builtin, _ in calls)
+    assert {sorted_path for _, sorted_path in calls} == {True, False}
+    assert wrs._SORTED and not wrs._BUILTIN  # the contexts restored the defaults
     assert rows[1]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
     assert 'embedding_bag backward' in format_table(rows)
 

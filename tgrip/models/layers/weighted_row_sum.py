@@ -25,12 +25,12 @@ import torch
 import torch.nn.functional as F
 from torch.autograd.function import once_differentiable
 
-__all__ = ['weighted_row_sum', 'WeightedRowSum', 'builtin_backward']
+__all__ = ['weighted_row_sum', 'WeightedRowSum', 'builtin_backward', 'chunked_backward']
 
 # elements of one chunk's (bags, taps, D) intermediate: 4 M float32 = 16 MB
 _CHUNK_ELEMENTS = 1 << 22
 _BUILTIN = False  # True inside ``builtin_backward()``
-_SORTED = True  # False: the chunked formulation on the CPU too (tests compare both)
+_SORTED = True  # False inside ``chunked_backward()``: the chunked formulation on the CPU too
 _SPARSE_DTYPES = (torch.float32, torch.float64)  # what sampled_addmm takes on the CPU
 
 
@@ -137,3 +137,15 @@ def builtin_backward():
         yield
     finally:
         _BUILTIN = previous
+
+
+@contextlib.contextmanager
+def chunked_backward():
+    """Within this context the CPU runs the chunked ``index_add_`` / gather + ``bmm`` backward
+    of other devices (``tools/benchmark.py --gather-backward`` times it beside the default)."""
+    global _SORTED
+    previous, _SORTED = _SORTED, False
+    try:
+        yield
+    finally:
+        _SORTED = previous

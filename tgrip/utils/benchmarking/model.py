@@ -353,14 +353,16 @@ def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False,
 
 def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, device=None) -> list:
     """One training step (as :func:`bench_train_step`, no activation checkpointing) with the
-    deformable attention's sort-free gather backward
-    (:func:`tgrip.models.layers.weighted_row_sum.weighted_row_sum`) and with
+    deformable attention's gather backward
+    (:func:`tgrip.models.layers.weighted_row_sum.weighted_row_sum`: the default, on the CPU the
+    sorted / sampled one; its chunked ``index_add_`` formulation of other devices) and with
     ``F.embedding_bag``'s own backward, interleaved: ``repeats`` rounds after one untimed step
-    of each, one process, same weights and inputs; rows give the median and every round."""
+    of each, one process, same weights and inputs; rows give the median and every round,
+    ratios to the embedding_bag backward."""
     import torch
     from mmengine.registry import init_default_scope
 
-    from tgrip.models.layers.weighted_row_sum import builtin_backward
+    from tgrip.models.layers.weighted_row_sum import builtin_backward, chunked_backward
     from tgrip.utils import register_all_modules
     register_all_modules(init_default_scope=False)
     dev = torch.device(device) if device else default_device()
@@ -378,7 +380,8 @@ def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, devic
         return 1000.0 * (time.perf_counter() - start)
 
     variants = (('row-sum backward (default)', contextlib.nullcontext),
-                ('embedding_bag backward', builtin_backward))
+                ('embedding_bag backward', builtin_backward),
+                ('row-sum backward, chunked index_add_ (other devices)', chunked_backward))
     times = {name: [] for name, _ in variants}
     for round_ in range(repeats + 1):
         for name, context in variants:
