@@ -18,9 +18,9 @@ __all__ = ['FrozenAwareOptimWrapperConstructor']
 _FROZEN_WARNING = 'is skipped since its requires_grad=False'
 
 
-class _DropFrozenWarnings(logging.Filter):
-    def filter(self, record: logging.LogRecord) -> bool:
-        return _FROZEN_WARNING not in record.getMessage()
+def _not_frozen_warning(record: logging.LogRecord) -> bool:
+    """Logger filter (a callable is one): drop mmengine's per-tensor warning."""
+    return _FROZEN_WARNING not in record.getMessage()
 
 
 @OPTIM_WRAPPER_CONSTRUCTORS.register_module()
@@ -33,12 +33,11 @@ class FrozenAwareOptimWrapperConstructor(DefaultOptimWrapperConstructor):
     def __call__(self, model):
         frozen = [p for p in model.parameters() if not p.requires_grad]
         logger = MMLogger.get_current_instance()
-        quiet = _DropFrozenWarnings()
-        logger.addFilter(quiet)
+        logger.addFilter(_not_frozen_warning)
         try:
             wrapper = super().__call__(model)
         finally:
-            logger.removeFilter(quiet)
+            logger.removeFilter(_not_frozen_warning)
         if frozen:
             print_log(f'optimizer: {len(frozen)} parameter tensors '
                       f'({sum(p.numel() for p in frozen):,} values) have requires_grad=False '
