@@ -77,6 +77,7 @@ def _weight_grad_sampled(table, index, grad_out):
     bags, taps = index.shape
     cols = index.reshape(-1)
     crow = torch.arange(0, bags * taps + 1, taps, dtype=cols.dtype, device=cols.device)
+    # zeros, not the weights: sampled_addmm with beta=0 still propagates NaN from the values
     values = torch.zeros(cols.numel(), dtype=grad_out.dtype, device=grad_out.device)
     with warnings.catch_warnings():  # some torch versions call sparse CSR beta
         warnings.simplefilter('ignore', UserWarning)
