@@ -22,10 +22,10 @@ def parse_args(argv=None):
 
 def summarize(paths):
     """One line per split: scenes, samples, annotations."""
-    import mmengine
+    from tgrip.utils.safe_pickle import load_info_file
     lines = []
     for split, path in paths.items():
-        infos = mmengine.load(path)
+        infos = load_info_file(path)
         data = infos['data_list']
         n_ann = sum(len(s['anns']) for s in data)
         lines.append(f'{split:>5}: {infos["metainfo"]["num_scenes"]} scenes, {len(data)} samples, '

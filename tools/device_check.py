@@ -114,8 +114,12 @@ def main(argv=None):
     _check(seg.device.type == dev.type and seg.dim() == 3, 'test_step: predictions on the device',
            failures)
     diff = max((out[k].float().cpu() - ref[k]).abs().max().item() for k in ref)
-    print(f'    max |logit difference| device vs CPU: {diff:.2e}')
-    _check(diff <= args.tol, f'device forward equals the CPU forward within {args.tol}', failures)
+    if dev.type == 'cpu':  # the comparison would be of the CPU with itself
+        print('[skip] device forward vs the CPU forward: the device is the CPU')
+    else:
+        print(f'    max |logit difference| device vs CPU: {diff:.2e}')
+        _check(diff <= args.tol, f'device forward equals the CPU forward within {args.tol}',
+               failures)
     peak('the test window')
 
     # 3. streaming on the device

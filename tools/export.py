@@ -28,6 +28,7 @@ from mmengine.config import Config, DictAction
 
 from tgrip.utils import (load_local_checkpoint, register_all_modules,
                          resolve_config_refs)
+from tgrip.utils.config_loading import config_from_text
 
 # meta entries worth keeping (provenance); everything else in meta is training state
 KEEP_META = ('dataset_meta', 'experiment_name', 'epoch', 'iter', 'seed', 'time',
@@ -57,7 +58,7 @@ def load_config(args, ckpt: dict) -> Config:
         if not text:
             raise ValueError(f'{args.checkpoint} has no meta.cfg; pass the training config '
                              'with --config')
-        cfg = Config.fromstring(text, file_format='.py')
+        cfg = config_from_text(text, f'{args.checkpoint} meta.cfg')  # parsed, not run
     if args.cfg_options is not None:
         cfg.merge_from_dict(args.cfg_options)
     resolve_config_refs(cfg)  # late-bound range and teacher fields

@@ -25,6 +25,7 @@ import statistics
 from mmengine.config import DictAction
 
 from tgrip.utils.config_loading import load_config
+from tgrip.utils.path_safety import safe_filename
 
 
 def parse_args(argv=None):
@@ -66,7 +67,7 @@ def main(argv=None):
     predictor = StreamingPredictor(model, warmup=args.warmup, max_gap_s=args.max_gap)
     out_dir = args.out_dir or osp.join(
         cfg.get('work_dir') or osp.join('work_dirs', osp.splitext(osp.basename(args.config))[0]),
-        'stream', args.scene)
+        'stream', safe_filename(args.scene, 'scene'))
     os.makedirs(out_dir, exist_ok=True)
 
     records, pictures = [], []
@@ -89,7 +90,7 @@ def main(argv=None):
         title = (f'frame {k} {"full window" if full else "warm-up"} '
                  f'{result.timings_ms["total"]:.0f} ms')
         picture = hstack([cams, label(bev, title)])
-        Image.fromarray(picture).save(osp.join(out_dir, f'{k:03d}_{info["token"]}.png'))
+        Image.fromarray(picture).save(osp.join(out_dir, f'{k:03d}_{safe_filename(info["token"])}.png'))
         pictures.append(picture)
         print(f'[{k + 1}/{len(frames)}] {info["token"]}: {record["state"]}, '
               + ', '.join(f'{n} {v:.0f} ms' for n, v in result.timings_ms.items()))
@@ -101,7 +102,7 @@ def main(argv=None):
     with open(osp.join(out_dir, 'latency.json'), 'w') as f:
         json.dump(summary, f, indent=2)
     if pictures and not args.no_gif:
-        write_gif(pictures, osp.join(out_dir, f'{args.scene}.gif'))
+        write_gif(pictures, osp.join(out_dir, f'{safe_filename(args.scene, "scene")}.gif'))
     median = summary['median_full_window_ms']
     print(f'wrote {len(pictures)} pictures and latency.json to {out_dir}; median per-frame '
           f'latency with a full window: {"n/a" if median is None else f"{median:.0f} ms"}')

@@ -8,6 +8,7 @@ import argparse
 import os
 import os.path as osp
 
+import torch.distributed as dist
 from mmengine.config import Config, DictAction
 from mmengine.registry import RUNNERS
 from mmengine.runner import Runner
@@ -82,6 +83,8 @@ def main(argv=None):
             os.makedirs(osp.dirname(osp.abspath(args.table_out)), exist_ok=True)
             with open(args.table_out, 'w') as f:
                 f.write(table + '\n')
+    if dist.is_initialized():
+        del runner  # its DDP wrapper holds the process group, which must go before exit
     teardown_distributed()  # every rank done before any exits (no-op without a group)
     return metrics
 

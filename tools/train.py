@@ -9,6 +9,7 @@ import argparse
 import os
 import os.path as osp
 
+import torch.distributed as dist
 from mmengine.config import Config, DictAction
 from mmengine.registry import RUNNERS
 from mmengine.runner import Runner
@@ -17,6 +18,11 @@ from tgrip.engine import add_checkpoint_guard
 from tgrip.utils import (load_config, patch_checkpoint_loading,
                          register_all_modules, setup_cpu_distributed, teardown_distributed)
 from tgrip.utils.checkpoint import find_resumable_checkpoint
+
+
+# mmengine's wrappers -> the same with the non-finite check; fp32 -> AMP wrapper for --amp
+GUARDED_WRAPPERS = dict(OptimWrapper='FiniteOptimWrapper', AmpOptimWrapper='FiniteAmpOptimWrapper')
+AMP_WRAPPERS = dict(FiniteOptimWrapper='FiniteAmpOptimWrapper', OptimWrapper='AmpOptimWrapper')
 
 
 def parse_args(argv=None):
@@ -56,15 +62,18 @@ def build_cfg(args) -> Config:
     elif cfg.get('work_dir', None) is None:
         cfg.work_dir = osp.join('./work_dirs', osp.splitext(osp.basename(args.config))[0])
 
+    # every run is guarded against NaN / inf steps (FiniteOptimWrapper)
+    wrapper = cfg.optim_wrapper.get('type', 'OptimWrapper')
+    cfg.optim_wrapper.type = GUARDED_WRAPPERS.get(wrapper, wrapper)
     if args.amp:
-        optim_wrapper = cfg.optim_wrapper.get('type', 'OptimWrapper')
-        if optim_wrapper == 'AmpOptimWrapper':
+        wrapper = cfg.optim_wrapper.type
+        if wrapper in AMP_WRAPPERS.values():
             print('AMP training is already enabled in the config.')
         else:
-            assert optim_wrapper == 'OptimWrapper', (
-                '`--amp` is only supported with optim_wrapper.type OptimWrapper, '
-                f'not "{optim_wrapper}"')
-            cfg.optim_wrapper.type = 'AmpOptimWrapper'
+            assert wrapper in AMP_WRAPPERS, (
+                f'`--amp` is only supported with optim_wrapper.type in {sorted(AMP_WRAPPERS)}, '
+                f'not "{wrapper}"')
+            cfg.optim_wrapper.type = AMP_WRAPPERS[wrapper]
             cfg.optim_wrapper.loss_scale = 'dynamic'
 
     if args.resume == 'auto':
@@ -114,6 +123,8 @@ def main(argv=None):
     except BaseException:
         teardown_distributed(wait=False)
         raise
+    if dist.is_initialized():
+        runner = None  # its DDP wrapper holds the process group, which must go before exit
     teardown_distributed()  # every rank done before any exits (no-op without a group)
     return runner
 

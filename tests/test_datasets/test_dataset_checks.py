@@ -91,5 +91,5 @@ def test_no_window_left_says_why(tmp_path, demo_dataroot):
     assert 'short.pkl' in msg and 'no window' in msg and '10 consecutive' in msg
     assert 'longest has 8 samples' in msg
     infos['data_list'] = []
-    with pytest.raises(ValueError, match='holds no samples'):
+    with pytest.raises(ValueError, match='lists no samples'):
         build(demo_dataroot, write(infos, tmp_path / 'empty.pkl'))

@@ -79,5 +79,5 @@ def test_default_work_dir_is_config_stem(tmp_path):
     cfg = train_tool.build_cfg(args)
     assert cfg.work_dir == osp.join('./work_dirs', 'toy_train')
     args = train_tool.parse_args([CONFIG, '--amp'])
-    assert train_tool.build_cfg(args).optim_wrapper.type == 'AmpOptimWrapper'
+    assert train_tool.build_cfg(args).optim_wrapper.type == 'FiniteAmpOptimWrapper'
     assert glob.glob(osp.join(REPO_ROOT, 'tools', '*.sh'))

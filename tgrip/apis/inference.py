@@ -6,6 +6,8 @@ import torch
 from mmengine.config import Config
 from mmengine.registry import init_default_scope
 
+from tgrip.utils.safe_pickle import load_info_file
+
 __all__ = ['init_model', 'load_model_weights', 'scene_frame_infos']
 
 
@@ -95,7 +97,6 @@ def scene_frame_infos(cfg: Config, scene: Optional[str] = None, split: str = 'te
         scene (str, optional): scene name (or token); None = every scene of the split.
         split (str): ``'test'``, ``'val'`` or ``'train'``.
     """
-    import mmengine
     dataset = cfg.get(f'{split}_dataloader', {}).get('dataset')
     if dataset is None:
         raise KeyError(f'config has no {split}_dataloader.dataset')
@@ -103,10 +104,8 @@ def scene_frame_infos(cfg: Config, scene: Optional[str] = None, split: str = 'te
     ann_file = dataset['ann_file']
     if not osp.isabs(ann_file):
         ann_file = osp.join(data_root, ann_file)
-    if not osp.isfile(ann_file):
-        raise FileNotFoundError(f'info file "{ann_file}" ({split}_dataloader.dataset.ann_file) '
-                                'does not exist; create it with tools/create_data.py')
-    samples = mmengine.load(ann_file)['data_list']
+    samples = load_info_file(ann_file, f'info file ({split}_dataloader.dataset.ann_file)'
+                             )['data_list']
     img_root = (dataset.get('data_prefix') or {}).get('img', '') or data_root
     frames = []
     for info in samples:

@@ -24,6 +24,7 @@ from mmengine.logging import print_log
 
 from tgrip.datasets.nuscenes_constants import CAM_ORDER, VEHICLE_CATEGORIES
 from tgrip.registry import DATASETS
+from tgrip.utils.safe_pickle import load_info_file, safe_pickle_loads
 
 
 @DATASETS.register_module()
@@ -76,28 +77,10 @@ class NuScenesBEVDataset(BaseDataset):
     # -- loading ---------------------------------------------------------------------------
     def load_data_list(self) -> List[dict]:
         """Read the info file and list the windows (small dicts of sample indices)."""
-        if not osp.isfile(self.ann_file):
-            raise FileNotFoundError(
-                f'info file "{self.ann_file}" does not exist; create it with '
-                f'`python tools/create_data.py --data-root {self.data_root or "<root>"}`')
-        from tgrip.utils.safe_pickle import UnsafePickleError, safe_pickle_load
-        try:
-            infos = safe_pickle_load(self.ann_file)  # numpy globals only: cannot run code
-        except UnsafePickleError:
-            raise
-        except (EOFError, pickle.UnpicklingError, ValueError, TypeError, AttributeError,
-                ImportError, IndexError) as exc:
-            raise ValueError(
-                f'info file "{self.ann_file}" cannot be read ({type(exc).__name__}: {exc}): it '
-                'is truncated or not a TGRIP info file; recreate it with '
-                '`python tools/create_data.py`') from None
-        if not isinstance(infos, dict) or 'data_list' not in infos:
-            raise ValueError(f'"{self.ann_file}" is not a TGRIP info file (no data_list)')
+        infos = load_info_file(self.ann_file)  # numpy globals only: cannot run code
         self._metainfo.update({k: v for k, v in infos.get('metainfo', {}).items()
                                if k not in ('categories', 'cam_order')})
         samples = infos['data_list']
-        if not samples:
-            raise ValueError(f'info file "{self.ann_file}" holds no samples')
         check_calibration(samples, self.ann_file)
 
         lo = min(self.input_frames + self.output_frames)
@@ -150,7 +133,7 @@ class NuScenesBEVDataset(BaseDataset):
             step.check_coverage(tokens, source=self.ann_file)
 
     def _sample(self, idx: int) -> dict:
-        info = pickle.loads(self._samples[idx])
+        info = safe_pickle_loads(self._samples[idx], self.ann_file)
         img_root = self.data_prefix.get('img', '') or self.data_root or ''
         for cam in info['cams'].values():
             cam['img_path'] = osp.join(img_root, cam['img_path'])

@@ -17,6 +17,7 @@ the baseline. ``tools/export.py`` writes a checkpoint without it and without the
 parts.
 """
 import copy
+import difflib
 from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import torch
@@ -30,7 +31,11 @@ from tgrip.structures import BEVDataSample
 from .utils import ego_motion_vectors, predict_instances
 from .layers import fold_batch_norms, use_fast_gelu, use_winograd_convs
 
-__all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES', 'INFERENCE_REWRITES']
+__all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES', 'INFERENCE_REWRITES', 'LOSS_TERMS_ATTR']
+
+# attribute of the summed loss that carries the logged terms (the optimizer wrapper's
+# non-finite check names the terms that went NaN / inf)
+LOSS_TERMS_ATTR = 'loss_terms'
 
 # the CPU inference rewrites switched on by test_cfg keys, in the order they are applied
 INFERENCE_REWRITES = (('fold_bn', fold_batch_norms), ('winograd', use_winograd_convs),
@@ -162,6 +167,13 @@ class TGRIP(BaseModel):
 
         self.postprocess_cfg = _cfg(postprocess) or {}
         self.test_cfg = _cfg(test_cfg) or {}
+        known = ('postprocess', 'semantic') + tuple(k for k, _ in INFERENCE_REWRITES)
+        for key in self.test_cfg:
+            if key not in known:
+                near = difflib.get_close_matches(str(key), known, n=1)
+                raise ValueError(f'TGRIP: unknown test_cfg key {key!r}'
+                                 + (f'; did you mean {near[0]!r}?' if near else '')
+                                 + f' (known: {", ".join(known)})')
         self.postprocess_cfg.update(self.test_cfg.get('postprocess', {}))
         if self.postprocess_cfg.get('nms_kernel', 0) is None:
             self.postprocess_cfg.setdefault('spatial_extent',
@@ -314,6 +326,13 @@ class TGRIP(BaseModel):
         if self.loss_weighting is None:
             return losses
         return self.loss_weighting({k[len('loss_'):]: v for k, v in losses.items()})
+
+    def parse_losses(self, losses: Dict[str, Tensor]) -> Tuple[Tensor, Dict[str, Tensor]]:
+        """mmengine's sum of the ``loss`` terms; the summed tensor also carries every logged
+        term as ``loss.loss_terms`` (:data:`LOSS_TERMS_ATTR`)."""
+        loss, log_vars = super().parse_losses(losses)
+        setattr(loss, LOSS_TERMS_ATTR, {k: v for k, v in log_vars.items() if k != 'loss'})
+        return loss, log_vars
 
     # ------------------------------------------------------------------ predict
     @torch.no_grad()

@@ -26,6 +26,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 from mmengine import dist
 
 from tgrip.datasets.nuscenes_constants import VEHICLE_CATEGORIES
+from tgrip.utils.safe_pickle import load_info_file
 
 from .cache_build_lock import CacheBuildLock
 from .crops import CROP_MODES
@@ -76,25 +77,11 @@ def load_sources(sources: List[dict]):
         ValueError: a file that is not a TGRIP infos file (empty, truncated, another format) or
             that lists no samples; the message names the file.
     """
-    import mmengine
     records, samples, seen = {}, {}, set()
     for src in sources:
         with open(src['path'], 'rb') as f:
             raw = f.read()
-        if not raw:
-            raise ValueError(f'infos file {src["path"]} (split {src["split"]!r}) is empty (0 '
-                             'bytes); recreate it with tools/create_data.py')
-        try:
-            infos = mmengine.load(src['path'])
-        except Exception as exc:  # truncated / corrupt pickle: say which file
-            raise ValueError(f'infos file {src["path"]} (split {src["split"]!r}) cannot be read '
-                             f'({type(exc).__name__}: {exc}); recreate it with '
-                             'tools/create_data.py') from exc
-        if not isinstance(infos, dict) or 'data_list' not in infos:
-            raise ValueError(f'{src["path"]} is not a TGRIP infos file (no data_list)')
-        if not infos['data_list']:
-            raise ValueError(f'infos file {src["path"]} (split {src["split"]!r}) lists no samples '
-                             '(empty data_list): nothing to encode')
+        infos = load_info_file(src['path'], f'infos file (split {src["split"]!r})')
         kept = []
         for info in infos['data_list']:
             if info['token'] in seen:  # a sample listed by two splits is encoded once

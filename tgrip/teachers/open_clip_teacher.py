@@ -221,7 +221,8 @@ class OpenCLIPTeacher(BaseSemanticTeacher):
         kwargs = dict(precision=precision, device=device, force_quick_gelu=spec['quick_gelu'],
                       image_mean=pp['mean'], image_std=pp['std'],
                       image_interpolation=pp['interpolation'], image_resize_mode=pp['resize_mode'],
-                      pretrained_image=False, pretrained_text=False, cache_dir=cache_dir)
+                      pretrained_image=False, pretrained_text=False, cache_dir=cache_dir,
+                      weights_only=True)  # a weights file is read without running code
         name, kind = spec['model_name'], spec['weights_kind']
         if kind == 'random':
             with torch.random.fork_rng(devices=[]), _quiet_open_clip():

@@ -35,11 +35,15 @@ from typing import Any, Callable, Iterable, List, Optional, Sequence, Tuple, Uni
 import numpy as np
 import torch
 
+from .allowlist import Dropped, LegacyHistoryBuffer, checkpoint_globals
+
 __all__ = [
-    'safe_torch_load', 'load_local_checkpoint', 'atomic_save_checkpoint', 'to_safe_checkpoint',
-    'patch_checkpoint_loading', 'checkpoint_problem', 'find_resumable_checkpoint',
-    'check_state_dict_coverage', 'allowed_globals', 'CheckpointError', 'UnsafeCheckpointError',
-    'CheckpointReadError', 'CheckpointMismatchError'
+    'safe_torch_load', 'load_weights_file', 'load_local_checkpoint', 'atomic_save_checkpoint',
+    'to_safe_checkpoint', 'patch_checkpoint_loading', 'checkpoint_problem',
+    'find_resumable_checkpoint', 'check_state_dict_coverage', 'allowed_globals',
+    'non_finite_tensors', 'check_finite_checkpoint', 'CheckpointError',
+    'NonFiniteCheckpointError', 'UnsafeCheckpointError', 'CheckpointReadError',
+    'CheckpointMismatchError'
 ]
 
 AllowedGlobal = Union[Callable, Tuple[Any, str]]
@@ -61,78 +65,10 @@ class CheckpointMismatchError(CheckpointError, ValueError):
     """The checkpoint does not fit the model / config it is loaded into."""
 
 
-# -- stand-ins for the legacy (getattr-carrying) parts of old mmengine checkpoints ----------------
-class _Dropped:
-    """What a legacy ``getattr`` resolves to; removed from the loaded checkpoint."""
-
-
-_DROPPED = _Dropped()
-
-
-class _LegacyHistoryBuffer:
-    """Inert stand-in for ``mmengine.logging.HistoryBuffer`` (no ``__setstate__``)."""
-
-
-class _LegacySchedulerRef:
-    """Inert stand-in for a param-scheduler class (not callable)."""
-
-    def __init__(self, name: str):
-        self.name = name
-
-
-_HISTORY_STATS = ('min', 'max', 'current', 'mean')
-
-
-def _legacy_getattr(obj, name):
-    """``builtins.getattr`` as an old mmengine checkpoint uses it, and nothing else."""
-    if (obj is _LegacyHistoryBuffer and name in _HISTORY_STATS) or (
-            isinstance(obj, _LegacySchedulerRef) and isinstance(name, str)
-            and name.startswith('_annealing_')):
-        return _DROPPED
-    raise pickle.UnpicklingError(f'Unsupported global: getattr({obj!r}, {name!r}) (only the '
-                                 'lookups of old mmengine history buffers / schedulers are '
-                                 'allowed)')
-
-
-def _numpy_globals() -> List[Tuple[Any, str]]:
-    """numpy's pickling globals under both the numpy 1 and numpy 2 module names."""
-    try:
-        from numpy._core import multiarray
-    except ImportError:  # numpy < 1.26 has only numpy.core
-        from numpy.core import multiarray
-    out = []
-    for mod in ('numpy.core', 'numpy._core'):
-        out += [(multiarray._reconstruct, f'{mod}.multiarray._reconstruct'),
-                (multiarray.scalar, f'{mod}.multiarray.scalar')]
-    out += [(np.ndarray, 'numpy.ndarray'), (np.dtype, 'numpy.dtype')]
-    dtypes = getattr(np, 'dtypes', None)  # numpy >= 1.25: one class per dtype
-    if dtypes is not None:
-        out += [(getattr(dtypes, n), f'numpy.dtypes.{n}') for n in dir(dtypes)
-                if n.endswith('DType') and isinstance(getattr(dtypes, n), type)]
-    return out
-
-
-def _legacy_mmengine_globals() -> List[Tuple[Any, str]]:
-    out = [(_legacy_getattr, 'builtins.getattr'), (_legacy_getattr, '__builtin__.getattr'),
-           (_LegacyHistoryBuffer, 'mmengine.logging.history_buffer.HistoryBuffer')]
-    import mmengine.optim.scheduler as schedulers
-    from mmengine.optim.scheduler.param_scheduler import _ParamScheduler
-    for value in vars(schedulers).values():
-        if isinstance(value, type) and issubclass(value, _ParamScheduler):
-            name = f'{value.__module__}.{value.__qualname__}'
-            out.append((_LegacySchedulerRef(name), name))
-    return out
-
-
-_ALLOWED: Optional[List[Tuple[Any, str]]] = None
-
-
 def allowed_globals() -> List[Tuple[Any, str]]:
-    """The allowlist: ``(object, 'module.name')`` pairs (beyond torch's own tensor globals)."""
-    global _ALLOWED
-    if _ALLOWED is None:
-        _ALLOWED = _numpy_globals() + _legacy_mmengine_globals()
-    return list(_ALLOWED)
+    """The allowlist: ``(object, 'module.name')`` pairs (beyond torch's own tensor globals);
+    :func:`tgrip.utils.allowlist.checkpoint_globals`."""
+    return checkpoint_globals()
 
 
 _GLOBAL_RE = re.compile(r'GLOBAL (\S+)|unsupported GLOBAL (\S+)|unrecognized function (.+?)(?:$|\n)'
@@ -188,6 +124,21 @@ def safe_torch_load(path: str, map_location=None,
     return restore_mmengine_state(obj)
 
 
+def load_weights_file(path: str, map_location='cpu') -> Any:
+    """A pretrained-weights file: ``.safetensors`` (no code by design) or a torch file through
+    :func:`safe_torch_load`. The one loader of backbone / teacher weight files."""
+    path = osp.expanduser(str(path))
+    if path.endswith('.safetensors'):
+        if not osp.isfile(path):
+            raise FileNotFoundError(f'weights file "{path}" does not exist')
+        from safetensors.torch import load_file
+        try:
+            return load_file(path, device=str(map_location or 'cpu'))
+        except Exception as exc:  # noqa: BLE001 (safetensors raises its own error types)
+            raise CheckpointReadError(f'weights file "{path}" cannot be read: {exc}') from None
+    return safe_torch_load(path, map_location=map_location)
+
+
 def load_local_checkpoint(filename: str, map_location=None) -> dict:
     """A local checkpoint, loaded safely (:func:`safe_torch_load`); mmengine's loader signature."""
     return safe_torch_load(filename, map_location=map_location)
@@ -206,7 +157,7 @@ def _plain_to_buffer(value):
     from mmengine.logging import HistoryBuffer
     if isinstance(value, dict) and value.get(_BUFFER_MARK):
         return HistoryBuffer(value['log_history'], value['count_history'], value['max_length'])
-    if isinstance(value, _LegacyHistoryBuffer):
+    if isinstance(value, LegacyHistoryBuffer):
         state = vars(value)
         return HistoryBuffer(state.get('_log_history', []), state.get('_count_history', []),
                              state.get('max_length', 1000000))
@@ -257,7 +208,7 @@ def restore_mmengine_state(obj: Any) -> Any:
         for key in list(scalars):
             scalars[key] = _plain_to_buffer(scalars[key])
     for state in _scheduler_states(obj):
-        for key in [k for k, v in state.items() if isinstance(v, _Dropped)]:
+        for key in [k for k, v in state.items() if isinstance(v, Dropped)]:
             del state[key]
     return obj
 
@@ -274,7 +225,10 @@ def atomic_save_checkpoint(checkpoint: dict, filename: str, file_client_args=Non
     The file is written as ``.<name>.tmp-<pid>`` beside its final name, flushed to disk and
     renamed (``os.replace``, atomic on one file system); on any error the temporary file is
     removed and the final name is untouched. Remote URIs go to mmengine's writer unchanged.
+    Weights or optimizer state with NaN / inf are never written
+    (:class:`NonFiniteCheckpointError`).
     """
+    check_finite_checkpoint(checkpoint, filename)
     checkpoint = to_safe_checkpoint(checkpoint)
     if not _is_local(filename) or file_client_args is not None or backend_args is not None:
         from mmengine.runner.checkpoint import save_checkpoint
@@ -300,6 +254,37 @@ def atomic_torch_save(obj: Any, filename: str) -> None:
         raise
 
 
+# -- finite values --------------------------------------------------------------------------------
+class NonFiniteCheckpointError(CheckpointError, FloatingPointError):
+    """A checkpoint about to be written (or resumed) holds NaN / inf tensors."""
+
+
+def non_finite_tensors(obj: Any, prefix: str = '') -> List[str]:
+    """Names of the floating-point tensors (anywhere in nested dicts / lists) with a NaN / inf."""
+    out = []
+    if isinstance(obj, torch.Tensor):
+        if obj.is_floating_point() and obj.numel() and not bool(torch.isfinite(obj).all()):
+            out.append(prefix or '<tensor>')
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            out += non_finite_tensors(v, f'{prefix}.{k}' if prefix else str(k))
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            out += non_finite_tensors(v, f'{prefix}[{i}]')
+    return out
+
+
+def check_finite_checkpoint(checkpoint: dict, filename: str = '<checkpoint>') -> None:
+    """Raise :class:`NonFiniteCheckpointError` when the weights or optimizer state of
+    ``checkpoint`` hold a NaN / inf (names the first tensors)."""
+    bad = non_finite_tensors({k: checkpoint.get(k) for k in ('state_dict', 'optimizer')
+                              if isinstance(checkpoint, dict) and k in checkpoint})
+    if bad:
+        raise NonFiniteCheckpointError(
+            f'checkpoint "{filename}" not written: {len(bad)} tensors hold NaN / inf values '
+            f'(e.g. {bad[:5]}); the run diverged')
+
+
 # -- integrity and resume -------------------------------------------------------------------------
 def checkpoint_problem(path: str) -> Optional[str]:
     """Why ``path`` is not a readable torch checkpoint (cheap: the zip directory), or None."""
@@ -322,14 +307,29 @@ def checkpoint_problem(path: str) -> Optional[str]:
 _STEP_RE = re.compile(r'(?:epoch|iter)_(\d+)\.pth$')
 
 
+def _resume_problem(path: str) -> Optional[str]:
+    """Why ``path`` cannot be resumed from: unreadable, or NaN / inf weights (a file of a run
+    that diverged before non-finite checkpoints were refused), else None."""
+    problem = checkpoint_problem(path)
+    if problem is not None:
+        return problem
+    try:
+        ckpt = safe_torch_load(path, map_location='cpu')
+    except CheckpointError as exc:
+        return str(exc)
+    bad = non_finite_tensors(ckpt.get('state_dict') if isinstance(ckpt, dict) else None)
+    return f'{len(bad)} weights hold NaN / inf (e.g. {bad[:3]})' if bad else None
+
+
 def find_resumable_checkpoint(work_dir: str, log: Callable[[str], None] = print) -> Optional[str]:
     """The checkpoint ``--resume auto`` continues from, or None when there is none at all.
 
-    mmengine's ``last_checkpoint`` pointer first; when it is missing or names a broken file, the
-    newest readable ``epoch_*.pth`` / ``iter_*.pth`` (said through ``log``).
+    mmengine's ``last_checkpoint`` pointer first; when it is missing or names a broken file or
+    one with non-finite weights, the newest good ``epoch_*.pth`` / ``iter_*.pth`` (said through
+    ``log``).
 
     Raises:
-        CheckpointReadError: the folder has checkpoints but none is readable (each named with
+        CheckpointReadError: the folder has checkpoints but none is usable (each named with
             its problem), instead of silently starting a new run.
     """
     if not osp.isdir(work_dir):
@@ -339,7 +339,7 @@ def find_resumable_checkpoint(work_dir: str, log: Callable[[str], None] = print)
     latest = find_latest_checkpoint(work_dir) if osp.isfile(pointer) else None
     broken = []
     if latest:
-        problem = checkpoint_problem(latest)
+        problem = _resume_problem(latest)
         if problem is None:
             return latest
         broken.append((latest, problem))
@@ -348,10 +348,10 @@ def find_resumable_checkpoint(work_dir: str, log: Callable[[str], None] = print)
     for path in found:
         if latest and osp.abspath(path) == osp.abspath(latest):
             continue
-        problem = checkpoint_problem(path)
+        problem = _resume_problem(path)
         if problem is None:
             if broken:
-                log(f'--resume: {broken[0][0]} (named by last_checkpoint) cannot be read: '
+                log(f'--resume: {broken[0][0]} (named by last_checkpoint) cannot be used: '
                     f'{broken[0][1]}; resuming from {path} instead')
             elif latest is None:
                 log(f'--resume: no last_checkpoint in {work_dir}; resuming from {path}, the '
@@ -361,8 +361,8 @@ def find_resumable_checkpoint(work_dir: str, log: Callable[[str], None] = print)
     if broken:
         listing = '\n'.join(f'  {p}: {why}' for p, why in broken)
         raise CheckpointReadError(
-            f'--resume: {work_dir} has checkpoints but none can be read:\n{listing}\nRemove them '
-            'to start a new run, or pass --resume PATH of a good checkpoint.')
+            f'--resume: {work_dir} has checkpoints but none can be read or resumed from:\n{listing}\nRemove '
+            'them to start a new run, or pass --resume PATH of a good checkpoint.')
     return None
 
 

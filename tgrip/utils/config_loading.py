@@ -17,7 +17,8 @@ from mmengine.utils import import_modules_from_strings
 from .grid_refs import resolve_grid_refs
 from .semantic_refs import resolve_semantic_refs
 
-__all__ = ['load_config', 'resolve_config_refs', 'check_cfg_options', 'UnknownConfigKeyError']
+__all__ = ['load_config', 'resolve_config_refs', 'check_cfg_options', 'config_from_text',
+           'UnknownConfigKeyError', 'LateBoundKeyError', 'UnsafeConfigError']
 
 
 class UnknownConfigKeyError(KeyError):
@@ -25,6 +26,55 @@ class UnknownConfigKeyError(KeyError):
 
     def __str__(self) -> str:  # KeyError's repr-quoting would garble the message
         return str(self.args[0])
+
+
+class UnsafeConfigError(ValueError):
+    """Config text stored in a file (a checkpoint's ``meta.cfg``) that is not plain data."""
+
+
+def _literal(node, source: str):
+    """The value of a literal expression: constants, lists, tuples, sets, dicts, ``dict(k=v)``
+    and signed numbers. Anything else (a name, attribute, other call, lambda ...) is refused."""
+    import ast
+    if isinstance(node, ast.Constant):
+        return node.value
+    if isinstance(node, (ast.List, ast.Tuple, ast.Set)):
+        items = [_literal(e, source) for e in node.elts]
+        return {ast.List: list, ast.Tuple: tuple, ast.Set: set}[type(node)](items)
+    if isinstance(node, ast.Dict) and None not in node.keys:
+        return {_literal(k, source): _literal(v, source) for k, v in zip(node.keys, node.values)}
+    if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == 'dict'
+            and not node.args and all(k.arg is not None for k in node.keywords)):
+        return {k.arg: _literal(k.value, source) for k in node.keywords}
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)) and \
+            isinstance(node.operand, ast.Constant) and isinstance(node.operand.value,
+                                                                  (int, float)):
+        return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+    raise UnsafeConfigError(f'{source}: line {getattr(node, "lineno", "?")}: '
+                            f'{ast.unparse(node)[:80]!r} is not plain data; a stored config may '
+                            'hold only literals and dict(...) (it is parsed, never run)')
+
+
+def config_from_text(text: str, source: str = 'config text') -> Config:
+    """A :class:`Config` from ``key = literal`` text (mmengine's ``pretty_text``), parsed
+    without running it: the way to read a config stored inside a file a user passes.
+
+    Raises:
+        UnsafeConfigError: a statement or expression that is not a plain assignment of data.
+    """
+    import ast
+    try:
+        tree = ast.parse(text, filename=source)
+    except SyntaxError as exc:
+        raise UnsafeConfigError(f'{source}: not a config ({exc})') from None
+    out = {}
+    for stmt in tree.body:
+        if not (isinstance(stmt, ast.Assign) and len(stmt.targets) == 1
+                and isinstance(stmt.targets[0], ast.Name)):
+            raise UnsafeConfigError(f'{source}: line {stmt.lineno}: only `name = value` '
+                                    'assignments are allowed in a stored config')
+        out[stmt.targets[0].id] = _literal(stmt.value, source)
+    return Config(out)
 
 
 def _runner_arguments() -> set:
@@ -72,6 +122,34 @@ def _constructor_arguments(kind) -> Optional[set]:
     return None
 
 
+class LateBoundKeyError(UnknownConfigKeyError):
+    """A ``--cfg-options`` key inside a field the tools fill from a top-level variable."""
+
+
+def _late_bound(parts, depth: int, parent: dict) -> Optional[str]:
+    """The top-level variable that fills ``parent[parts[depth]]`` when it is an unset
+    late-bound field (:mod:`tgrip.utils.grid_refs`, :mod:`tgrip.utils.semantic_refs`)."""
+    from .semantic_refs import SEMANTIC_REF_TYPES
+    key = parts[depth]
+    if depth == 0 or parent.get(key) is not None:  # set (or no marker): an ordinary key
+        return None
+    if key in ('bev_grid', 'nms_kernel') and key in parent:
+        return key
+    if parts[:depth] == ['model', 'semantic_head'] and key == 'out_channels':
+        return 'semantic_teacher'
+    if parent.get('type') in SEMANTIC_REF_TYPES:
+        return dict(teacher='semantic_teacher', embed_dim='semantic_teacher',
+                    cache_root='semantic_cache.root',
+                    threshold='semantic_iou_threshold').get(key)
+    return None
+
+
+def _example(top: str, rest: str) -> str:
+    if top == 'semantic_teacher':
+        return 'semantic_teacher.model_name'
+    return f'{top}.{rest}' if rest else top
+
+
 def _nearest(name: str, candidates: Iterable[str]) -> Optional[str]:
     close = difflib.get_close_matches(name, [str(c) for c in candidates], n=1, cutoff=0.6)
     return close[0] if close else None
@@ -102,6 +180,14 @@ def check_cfg_options(cfg: Config, options: dict) -> None:
                     f'"{part}" is not an index of it')
             if not hasattr(node, 'keys'):
                 break  # a value (None, a number) replaced by a dict: mmengine's merge does that
+            top = _late_bound(parts, depth, node)
+            if top is not None:
+                field = '.'.join(parts[:depth + 1])
+                rest = '.'.join(parts[depth + 1:])
+                raise LateBoundKeyError(
+                    f'--cfg-options key "{key}": {field} is filled by every tool from the '
+                    f'top-level `{top}` (so that all its users agree); set that instead, e.g. '
+                    f'--cfg-options {_example(top, rest)}=...')
             if part in node:
                 node = node[part]
                 continue
@@ -109,7 +195,9 @@ def check_cfg_options(cfg: Config, options: dict) -> None:
                 break
             candidates = list(node.keys())
             if leaf and depth > 0 and 'type' in node:
-                accepted = _constructor_arguments(node['type'])
+                # the type these options give the dict, else its own
+                kind = options.get('.'.join(parts[:depth] + ['type']), node['type'])
+                accepted = _constructor_arguments(kind)
                 if accepted is None or part in accepted:
                     break
                 candidates += sorted(accepted)

@@ -8,6 +8,7 @@ before the Runner is built (the Runner then skips its own ``init_dist``), wraps 
 per-process batch norm whose running statistics ``SyncBuffersHook`` averages at every epoch end.
 On GPU machines it does nothing.
 """
+import gc
 import os
 
 import torch
@@ -68,15 +69,19 @@ def init_distributed(launcher: str) -> bool:
 def teardown_distributed(wait: bool = True) -> None:
     """End a distributed run cleanly: wait for every rank (``wait``), then destroy the group.
 
-    Without it a rank that finishes first (rank 0 still writes its last checkpoint) can exit
-    with gloo's threads alive and abort ("terminate called without an active exception",
-    SIGABRT), which torchrun reports as a failed run. After an error pass ``wait=False``: the
-    other ranks may be inside another collective, and torchrun stops them anyway. No-op when no
-    group exists.
+    The process group must die here, not at interpreter exit: gloo's worker threads destroyed
+    during interpreter finalization abort the process ("terminate called without an active
+    exception", SIGABRT), which torchrun reports as a failed run although every rank finished.
+    ``destroy_process_group`` only drops c10d's own reference, and the DDP wrapper's reducer holds
+    another, so the caller drops its runner first and unreachable cycles are collected before
+    and after the group is destroyed. After an error pass ``wait=False``: the other ranks may be
+    inside another collective, and torchrun stops them anyway. No-op when no group exists.
     """
     if dist.is_available() and dist.is_initialized():
         try:
             if wait:
                 dist.barrier()
         finally:
+            gc.collect()  # a runner / DDP wrapper the caller let go still in a cycle
             dist.destroy_process_group()
+            gc.collect()

@@ -27,6 +27,7 @@ from tgrip.models.utils.official_checkpoint import (OfficialCheckpointError,
                                                     convert_official_checkpoint)
 from tgrip.testing.official_parity import (fixture_inputs, load_probe_fixture, probe_errors,
                                            rule_images, rule_state_dict, run_probes)
+from tgrip.utils.checkpoint import safe_torch_load
 
 TOLERANCE = 1e-4
 
@@ -70,7 +71,7 @@ def main(argv=None) -> int:
         except OfficialCheckpointError as err:
             print(f'error: {err}', file=sys.stderr)
             return 1
-        state = torch.load(dst, map_location='cpu', weights_only=True)['state_dict']
+        state = safe_torch_load(dst, map_location='cpu')['state_dict']
     del model
     model = build_model_from_config(args.config, semantic_dim)
     model.load_state_dict(state, strict=False)

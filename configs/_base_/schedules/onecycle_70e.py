@@ -4,10 +4,10 @@
 max_epochs = 70
 lr = 3e-4
 
-# FrozenAwareOptimWrapperConstructor: mmengine's default one, with a single log line for the
-# parameters of `model.frozen_modules` instead of a warning per tensor.
+# FiniteOptimWrapper stops the run at a NaN / inf loss or gradient (non_finite='skip' skips such
+# steps); FrozenAwareOptimWrapperConstructor logs frozen parameters in one line.
 optim_wrapper = dict(
-    type='OptimWrapper', constructor='FrozenAwareOptimWrapperConstructor',
+    type='FiniteOptimWrapper', constructor='FrozenAwareOptimWrapperConstructor',
     optimizer=dict(type='AdamW', lr=lr, weight_decay=1e-7),
     clip_grad=dict(max_norm=5.0, norm_type=2))
 

@@ -89,7 +89,8 @@ class TimmImageTeacher(BaseSemanticTeacher):
             self.model = timm.create_model(model_name, pretrained=pretrained is True,
                                            num_classes=0)
         if path is not None:
-            state = torch.load(path, map_location='cpu', weights_only=True)
+            from tgrip.utils.checkpoint import load_weights_file
+            state = load_weights_file(path)  # weights-only: cannot run code
             self.model.load_state_dict(state.get('state_dict', state), strict=False)
         self.model.to(torch.device(device)).eval().requires_grad_(False)
         self.model_name = model_name

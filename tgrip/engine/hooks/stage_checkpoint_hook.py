@@ -13,7 +13,8 @@ from mmengine.hooks import Hook
 from mmengine.model import is_model_wrapper
 
 from tgrip.registry import HOOKS
-from tgrip.utils.checkpoint import atomic_torch_save, load_local_checkpoint
+from tgrip.utils.checkpoint import (atomic_torch_save, check_finite_checkpoint,
+                                    load_local_checkpoint)
 
 from .checkpoint_guard_hook import IDENTITY_KEY, checkpoint_identity
 
@@ -77,6 +78,7 @@ class StageCheckpointHook(Hook):
         meta = dict(stage_source=origin, epoch=runner.epoch, iter=runner.iter,
                     experiment_name=runner.experiment_name)
         meta[IDENTITY_KEY] = checkpoint_identity(runner.model, runner.cfg)
+        check_finite_checkpoint(dict(state_dict=kept), out)
         atomic_torch_save(dict(meta=meta, state_dict=kept), out)
         runner.logger.info(f'StageCheckpointHook: wrote {out} from {origin} ({len(kept)} '
                            f'tensors; left out {len(state) - len(kept)} training-only ones)')

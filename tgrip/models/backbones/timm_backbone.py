@@ -136,11 +136,8 @@ class TimmBackbone(BaseModule):
         """
         if not osp.isfile(path):
             raise FileNotFoundError(f"TimmBackbone: pretrained checkpoint '{path}' not found.")
-        if path.endswith('.safetensors'):
-            from safetensors.torch import load_file
-            state = load_file(path, device='cpu')
-        else:
-            state = torch.load(path, map_location='cpu', weights_only=True)
+        from tgrip.utils.checkpoint import load_weights_file
+        state = load_weights_file(path)  # weights-only: cannot run code
         for wrapper in ('state_dict', 'model'):
             if isinstance(state, dict) and isinstance(state.get(wrapper), dict):
                 state = state[wrapper]

@@ -4,8 +4,8 @@ Their files are PyTorch-Lightning checkpoints: a ``state_dict`` whose network te
 ``net.`` (plus trainer-side entries: learned loss weights, text encoder, metrics) and non-tensor
 extras (hyper-parameters such as optimizer partials and OmegaConf containers, callback states).
 
-Reading (:func:`read_lightning_state_dict`): ``torch.load(weights_only=True)``. The globals a
-Lightning file names beside its tensors are listed first (``torch.serialization.
+Reading (:func:`read_lightning_state_dict`): :func:`tgrip.utils.checkpoint.safe_torch_load`. The
+globals a Lightning file names beside its tensors are listed first (``torch.serialization.
 get_unsafe_globals_in_checkpoint``); those of the known hyper-parameter / callback libraries
 (:data:`INERT_GLOBAL_PREFIXES`) are allow-listed *as inert stand-ins* (:class:`_Inert`: calling or
 restoring one stores nothing and runs nothing), so only tensors are really rebuilt. Any other
@@ -99,10 +99,10 @@ def read_lightning_state_dict(path: str) -> Tuple[Dict[str, Tensor], List[str]]:
             'tensors nor hyper-parameter containers (a checkpoint must not run code; tolerated '
             f'prefixes: {list(INERT_GLOBAL_PREFIXES)})')
     stand_ins = [(type(n.rsplit('.', 1)[-1], (_Inert, ), {}), n) for n in names]
+    from tgrip.utils.checkpoint import CheckpointError, safe_torch_load
     try:
-        with torch.serialization.safe_globals(stand_ins):
-            ckpt = torch.load(path, map_location='cpu', weights_only=True)
-    except Exception as err:  # noqa: BLE001 (any failure of the restricted unpickler)
+        ckpt = safe_torch_load(path, map_location='cpu', extra_allowed=stand_ins)
+    except CheckpointError as err:
         raise OfficialCheckpointError(f'{path}: weights-only loading failed: {err}') from None
     state = ckpt.get('state_dict') if isinstance(ckpt, dict) else None
     if state is None and isinstance(ckpt, dict) and ckpt and all(
