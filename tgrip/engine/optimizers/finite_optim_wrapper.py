@@ -1,7 +1,4 @@
 """``OptimWrapper`` that stops (or skips) a step whose loss or gradients are not finite."""
-from typing import Optional
-
-import torch
 from mmengine.optim import OptimWrapper
 
 from tgrip.registry import OPTIM_WRAPPERS
@@ -13,18 +10,5 @@ __all__ = ['FiniteOptimWrapper']
 
 @OPTIM_WRAPPERS.register_module()
 class FiniteOptimWrapper(NonFiniteGuard, OptimWrapper):
-    """mmengine's ``OptimWrapper`` with the non-finite check of :class:`NonFiniteGuard`.
-
-    Args:
-        non_finite (str): ``'stop'`` (default) or ``'skip'``.
-        max_skips (int): skipped steps in a row that stop the run. Default 10.
-        **kwargs: ``OptimWrapper``'s (optimizer, clip_grad, accumulative_counts).
-    """
-
-    def __init__(self, *args, non_finite: str = 'stop', max_skips: int = 10, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._init_guard(non_finite, max_skips)
-
-    def update_params(self, loss: torch.Tensor, step_kwargs: Optional[dict] = None,
-                      zero_kwargs: Optional[dict] = None) -> None:
-        self.guarded_update(loss, step_kwargs, zero_kwargs, amp=False)
+    """mmengine's ``OptimWrapper`` with the check of :class:`NonFiniteGuard` (arguments
+    ``non_finite='stop'|'skip'``, ``max_skips=10`` beside ``OptimWrapper``'s)."""

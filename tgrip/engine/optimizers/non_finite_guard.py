@@ -38,11 +38,16 @@ class NonFiniteGuard:
     """Mixin for an mmengine ``OptimWrapper``: the non-finite check of ``update_params``.
 
     Args:
-        non_finite (str): ``'stop'`` or ``'skip'``.
+        non_finite (str): ``'stop'`` (default) or ``'skip'``.
         max_skips (int): skipped steps in a row (ours or the AMP scaler's) that stop the run.
+            Default 10.
+        *args, **kwargs: the wrapper's own (optimizer, clip_grad, accumulative_counts, ...).
     """
 
-    def _init_guard(self, non_finite: str = 'stop', max_skips: int = 10) -> None:
+    amp = False  # True for a wrapper with a grad scaler (its skips are normal)
+
+    def __init__(self, *args, non_finite: str = 'stop', max_skips: int = 10, **kwargs):
+        super().__init__(*args, **kwargs)
         if non_finite not in _MODES:
             raise ValueError(f'optim_wrapper.non_finite must be one of {_MODES}, got '
                              f'{non_finite!r}')
@@ -112,8 +117,9 @@ class NonFiniteGuard:
         return 'the loss is non-finite on another process'
 
     # -- the step -------------------------------------------------------------------------
-    def guarded_update(self, loss: torch.Tensor, step_kwargs: Optional[dict],
-                       zero_kwargs: Optional[dict], amp: bool) -> None:
+    def update_params(self, loss: torch.Tensor, step_kwargs: Optional[dict] = None,
+                      zero_kwargs: Optional[dict] = None) -> None:
+        amp = self.amp
         problem = self._check_loss(loss)
         # backward runs even for a bad loss: every rank takes part in the gradient all-reduce
         self.backward(self.scale_loss(loss))
