@@ -15,7 +15,7 @@ from mmengine.registry import RUNNERS
 from mmengine.runner import Runner
 
 from tgrip.engine import add_checkpoint_guard
-from tgrip.utils import (load_config, patch_checkpoint_loading,
+from tgrip.utils import (load_config, register_checkpoint_io,
                          register_all_modules, setup_cpu_distributed, teardown_distributed)
 from tgrip.utils.checkpoint import find_resumable_checkpoint
 
@@ -114,7 +114,7 @@ def check_load_from(cfg: Config) -> None:
 def main(argv=None):
     args = parse_args(argv)
     register_all_modules(init_default_scope=False)
-    patch_checkpoint_loading()
+    register_checkpoint_io()
     cfg = build_cfg(args)
     setup_cpu_distributed(cfg, args.launcher)  # gloo when there is no GPU
     try:

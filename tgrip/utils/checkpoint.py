@@ -12,19 +12,20 @@ Two parts of an mmengine checkpoint would need ``builtins.getattr``, which no al
 (it reaches any attribute of anything): the message hub's ``HistoryBuffer`` objects (their pickle
 carries ``getattr(HistoryBuffer, 'min')`` ... and their ``__setstate__`` rewrites a class-level
 table) and the param schedulers' ``anneal_func`` (``getattr(OneCycleParamScheduler,
-'_annealing_cos')``). So :func:`atomic_save_checkpoint` writes them as plain data (a history
+'_annealing_cos')``). So :func:`to_safe_checkpoint` writes them as plain data (a history
 buffer as its arrays; no function objects: a resumed scheduler keeps the function its config
 built), and the loader rebuilds real ``HistoryBuffer`` objects. Files written before this (with
 those globals) still load: the two class names resolve to inert stand-ins, and ``getattr`` to a
 function that accepts exactly those lookups and returns a marker that is then dropped.
 
-Saving. :func:`atomic_save_checkpoint` writes to a temporary name in the same folder, fsyncs and
-renames, so a killed or disk-full save never leaves a truncated file under the final name.
-
-:func:`patch_checkpoint_loading` installs both into mmengine (its ``CheckpointLoader`` scheme for
-local paths and the runner's ``save_checkpoint``); the tools call it first.
+Saving. The Runner's checkpoints get their safe form, their finiteness check and their grid /
+teacher record in ``CheckpointGuardHook.before_save_checkpoint`` and are written through the
+atomic ``'atomic_local'`` file backend; :func:`atomic_save_checkpoint` does the same for a
+checkpoint dict outside a Runner. :func:`register_checkpoint_io` registers the reader and the
+backend with mmengine; the tools call it first.
 """
 import glob
+import io
 import os
 import os.path as osp
 import pickle
@@ -36,10 +37,11 @@ import numpy as np
 import torch
 
 from .allowlist import Dropped, LegacyHistoryBuffer, checkpoint_globals
+from .atomic_local_backend import atomic_write_bytes
 
 __all__ = [
     'safe_torch_load', 'load_weights_file', 'load_local_checkpoint', 'atomic_save_checkpoint',
-    'to_safe_checkpoint', 'patch_checkpoint_loading', 'checkpoint_problem',
+    'to_safe_checkpoint', 'register_checkpoint_io', 'checkpoint_problem',
     'find_resumable_checkpoint', 'check_state_dict_coverage', 'allowed_globals',
     'non_finite_tensors', 'check_finite_checkpoint', 'CheckpointError',
     'NonFiniteCheckpointError', 'UnsafeCheckpointError', 'CheckpointReadError',
@@ -214,44 +216,19 @@ def restore_mmengine_state(obj: Any) -> Any:
 
 
 # -- atomic writes --------------------------------------------------------------------------------
-def _is_local(path: str) -> bool:
-    return '://' not in str(path)
-
-
-def atomic_save_checkpoint(checkpoint: dict, filename: str, file_client_args=None,
-                           backend_args=None) -> None:
-    """mmengine's ``save_checkpoint``, safe to load weights-only and atomic for local files.
-
-    The file is written as ``.<name>.tmp-<pid>`` beside its final name, flushed to disk and
-    renamed (``os.replace``, atomic on one file system); on any error the temporary file is
-    removed and the final name is untouched. Remote URIs go to mmengine's writer unchanged.
-    Weights or optimizer state with NaN / inf are never written
-    (:class:`NonFiniteCheckpointError`).
-    """
+def atomic_save_checkpoint(checkpoint: dict, filename: str) -> None:
+    """A checkpoint dict written outside a Runner as the Runner's are: refused when it holds
+    NaN / inf (:class:`NonFiniteCheckpointError`), in the form a weights-only load reads
+    (:func:`to_safe_checkpoint`), atomically (:func:`atomic_torch_save`)."""
     check_finite_checkpoint(checkpoint, filename)
-    checkpoint = to_safe_checkpoint(checkpoint)
-    if not _is_local(filename) or file_client_args is not None or backend_args is not None:
-        from mmengine.runner.checkpoint import save_checkpoint
-        return save_checkpoint(checkpoint, filename, file_client_args=file_client_args,
-                               backend_args=backend_args)
-    atomic_torch_save(checkpoint, filename)
+    atomic_torch_save(to_safe_checkpoint(checkpoint), filename)
 
 
 def atomic_torch_save(obj: Any, filename: str) -> None:
     """``torch.save(obj, filename)`` through a temporary file and a rename."""
-    folder = osp.dirname(osp.abspath(filename))
-    os.makedirs(folder, exist_ok=True)
-    tmp = osp.join(folder, f'.{osp.basename(filename)}.tmp-{os.getpid()}')
-    try:
-        with open(tmp, 'wb') as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, filename)
-    except BaseException:
-        if osp.exists(tmp):
-            os.remove(tmp)
-        raise
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    atomic_write_bytes(buffer.getvalue(), filename)
 
 
 # -- finite values --------------------------------------------------------------------------------
@@ -412,18 +389,12 @@ def check_state_dict_coverage(model: torch.nn.Module, state_dict: dict, filename
 
 
 # -- mmengine integration -------------------------------------------------------------------------
-_PATCHED = False
-
-
-def patch_checkpoint_loading() -> None:
-    """Route mmengine's local checkpoint loads through :func:`load_local_checkpoint` and the
-    runner's saves through :func:`atomic_save_checkpoint` (idempotent)."""
-    global _PATCHED
-    if _PATCHED:
-        return
-    import mmengine.runner.runner as runner_module
+def register_checkpoint_io() -> None:
+    """Register this module's reader as mmengine's ``CheckpointLoader`` scheme for local paths
+    (every ``load_from`` / ``--resume`` / ``load_checkpoint`` is then weights-only) and the
+    ``'atomic_local'`` file backend (:mod:`tgrip.utils.atomic_local_backend`) that the checkpoint
+    hook writes through. Both are mmengine's registration points; idempotent."""
     from mmengine.runner.checkpoint import CheckpointLoader
+
+    from . import atomic_local_backend  # noqa: F401  (registers the backend)
     CheckpointLoader.register_scheme(prefixes='', loader=load_local_checkpoint, force=True)
-    # Runner.save_checkpoint calls the name imported into its module.
-    runner_module.save_checkpoint = atomic_save_checkpoint
-    _PATCHED = True

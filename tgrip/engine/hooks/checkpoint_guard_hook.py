@@ -11,7 +11,9 @@ from mmengine.hooks import Hook
 from mmengine.model import is_model_wrapper
 
 from tgrip.registry import HOOKS
-from tgrip.utils.checkpoint import CheckpointMismatchError, check_state_dict_coverage
+from tgrip.utils.atomic_local_backend import BACKEND_NAME
+from tgrip.utils.checkpoint import (CheckpointMismatchError, check_finite_checkpoint,
+                                    check_state_dict_coverage, to_safe_checkpoint)
 
 __all__ = ['CheckpointGuardHook', 'checkpoint_identity', 'check_checkpoint_identity',
            'add_checkpoint_guard', 'IDENTITY_KEY']
@@ -70,8 +72,10 @@ def check_checkpoint_identity(recorded: Optional[dict], expected: dict, filename
 class CheckpointGuardHook(Hook):
     """Record the grid / teacher in every checkpoint; check coverage and identity on load.
 
-    On ``before_save_checkpoint`` it writes :func:`checkpoint_identity` to
-    ``checkpoint['meta']['tgrip']``. On ``after_load_checkpoint`` (mmengine calls it for
+    On ``before_save_checkpoint`` it refuses a checkpoint with NaN / inf weights or optimizer
+    state (:class:`~tgrip.utils.checkpoint.NonFiniteCheckpointError`: nothing is written), puts
+    it in the form a weights-only load reads (:func:`~tgrip.utils.checkpoint.to_safe_checkpoint`)
+    and writes :func:`checkpoint_identity` to ``checkpoint['meta']['tgrip']``. On ``after_load_checkpoint`` (mmengine calls it for
     ``load_from`` and ``--resume`` before the weights go into the model) it refuses, with
     :class:`~tgrip.utils.checkpoint.CheckpointMismatchError`:
 
@@ -89,6 +93,10 @@ class CheckpointGuardHook(Hook):
     priority = 'VERY_HIGH'
 
     def before_save_checkpoint(self, runner, checkpoint: dict) -> None:
+        meta = checkpoint.get('meta') or {}
+        check_finite_checkpoint(checkpoint, f'of epoch {meta.get("epoch", "?")}, iteration '
+                                f'{meta.get("iter", "?")}')
+        checkpoint.update(to_safe_checkpoint(checkpoint))  # readable weights-only
         checkpoint.setdefault('meta', {})[IDENTITY_KEY] = checkpoint_identity(runner.model,
                                                                               runner.cfg)
 
@@ -115,9 +123,15 @@ class CheckpointGuardHook(Hook):
 
 def add_checkpoint_guard(cfg) -> None:
     """Put :class:`CheckpointGuardHook` into ``cfg.default_hooks`` (key ``checkpoint_guard``)
-    unless the config sets that key (``None`` switches it off)."""
+    unless the config sets that key (``None`` switches it off), and let the checkpoint hook
+    write through the atomic local backend unless it names a backend of its own."""
     hooks = cfg.get('default_hooks')
     if hooks is None:
         cfg.default_hooks = hooks = dict()
     if 'checkpoint_guard' not in hooks:
         hooks['checkpoint_guard'] = dict(type='CheckpointGuardHook')
+    checkpoint = hooks.get('checkpoint')
+    if checkpoint is not None and not checkpoint.get('backend_args') and \
+            not checkpoint.get('file_client_args') and '://' not in str(
+                checkpoint.get('out_dir') or ''):
+        checkpoint['backend_args'] = dict(backend=BACKEND_NAME)
