@@ -1,7 +1,2 @@
-# TGRIP with the CLIP ViT-B/16 image teacher (512-d), short range (±15 m at 0.15 m, 200 x 200
-# cells; centre NMS kernel 13).
-# Paper: Table I "Ours - TGRIP, CLIP-B/16", Table II "CLIP-B/16" and Table III "Visual" (the
-# caption of Table III names CLIP-B/16), short range.
-# The stage-2 recipe (_base_/stage2/tgrip_short.py: semantic head + cosine loss, lr 3e-5, 40 epochs,
-# from the baseline's stage1.pth) with this teacher; head width, targets and cache follow it.
+# TGRIP, CLIP ViT-B/16 teacher, short range: Tables I, II and III "Visual".
 _base_ = ['./_base_/stage2/tgrip_short.py', './_base_/teachers/clip_b16.py']

@@ -1,4 +1,3 @@
-# The authors' released TGRIP_visual_CLIPL14.ckpt (CLIP-L/14 teacher, long range), converted with
-# tools/model_converters/tgrip_official_to_mmengine.py (projects/TGRIP/README.md).
+# The authors' released checkpoint, CLIP-L/14, long range (docs/official_checkpoints.md).
 _base_ = ['../_base_/official/tgrip_official.py', '../_base_/ranges/long.py',
           '../_base_/teachers/clip_l14.py']

@@ -1,5 +1,4 @@
-# Stage 2 (semantic fine-tuning) recipe of the paper: the stage-1 recipe at max lr 3e-5 for
-# 40 epochs, initialised from the stage-1 checkpoint (`load_from` in the model config).
+# Stage 2 of the paper: the stage-1 recipe at max lr 3e-5 for 40 epochs.
 _base_ = ['./onecycle_70e.py']
 max_epochs = 40
 lr = 3e-5

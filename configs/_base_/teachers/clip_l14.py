@@ -1,6 +1,4 @@
-# CLIP ViT-L/14 (OpenAI weights) image teacher, 768-d (the paper's best). See clip_b16.py for the
-# weights and the two variables.
+# CLIP ViT-L/14 image teacher, 768-d (weights as clip_b16.py).
 semantic_teacher = dict(type='OpenCLIPImageTeacher', model_name='ViT-L-14', pretrained='openai')
 semantic_cache = dict(root='data/nuscenes/semantic_cache', dtype='float16')
-# sem/iou_<class> threshold: as clip_b16.py (CLIP image-text cosines; not calibrated here).
 semantic_iou_threshold = 0.25
