@@ -26,7 +26,6 @@ backend with mmengine; the tools call it first.
 """
 import glob
 import io
-import os
 import os.path as osp
 import pickle
 import re

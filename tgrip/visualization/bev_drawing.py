@@ -7,6 +7,7 @@ from typing import Optional, Sequence
 
 import cv2
 import numpy as np
+import torch
 
 # Distinct colours (Kelly's list, without white/black), indexed by instance id.
 PALETTE = np.array([
@@ -15,6 +16,13 @@ PALETTE = np.array([
     [0, 128, 128], [220, 190, 255], [170, 110, 40], [255, 250, 200], [128, 0, 0],
     [170, 255, 195], [128, 128, 0], [255, 215, 180], [0, 0, 128], [128, 128, 128]],
     dtype=np.uint8)
+
+
+def to_numpy(x) -> np.ndarray:
+    """A tensor (any device) or array-like as a numpy array."""
+    if isinstance(x, torch.Tensor):
+        return x.detach().cpu().numpy()
+    return np.asarray(x)
 
 
 def instance_colours(ids: np.ndarray, background=(255, 255, 255)) -> np.ndarray:
