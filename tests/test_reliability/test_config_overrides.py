@@ -42,3 +42,16 @@ def test_unknown_test_cfg_key_is_refused_with_the_nearest_key():
     with pytest.raises(ValueError, match="unknown test_cfg key 'semantik'; did you mean "
                        "'semantic'"):
         MODELS.build(cfg.model)
+
+
+def test_post_processing_has_one_home():
+    from tgrip.registry import MODELS
+    from tgrip.utils import register_all_modules
+    register_all_modules(init_default_scope=False)
+    cfg = load_config(DEMO2, {'model.backbone.pretrained': None})
+    cfg.model.test_cfg = dict(postprocess=dict(conf_threshold=0.3))
+    with pytest.raises(ValueError, match='set model.postprocess'):
+        MODELS.build(cfg.model)
+    cfg = load_config(DEMO2, {'model.backbone.pretrained': None,
+                              'model.postprocess.conf_threshold': 0.3})
+    assert MODELS.build(cfg.model).postprocess_cfg['conf_threshold'] == 0.3

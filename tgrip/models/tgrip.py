@@ -83,11 +83,10 @@ class TGRIP(BaseModel):
             :func:`tgrip.models.utils.predict_instances` (``conf_threshold``,
             ``nms_kernel``, ...). ``nms_kernel=None`` (no range gave one) derives the window
             from the grid's half-extent, ``round(350 / extent)``.
-        test_cfg (dict, optional): inference overrides; its ``postprocess`` entries update
-            ``postprocess`` (e.g. a conf-threshold sweep from the command line), and
-            ``semantic=True`` makes ``predict`` also run the semantic head (``pred_semantic``,
-            for the semantic metric and the query tool; off by default: the head is
-            training-only); ``semantic='auto'`` runs it for the batches whose data samples
+        test_cfg (dict, optional): inference switches (unknown keys are refused; the
+            post-processing is ``postprocess`` alone): ``semantic=True`` makes ``predict`` also
+            run the semantic head (``pred_semantic``, for the semantic metric and the query
+            tool; off by default: the head is training-only); ``semantic='auto'`` runs it for the batches whose data samples
             carry teacher targets (``gt_semantic_index``, from ``LoadSemanticTargets``), so a
             test pipeline with targets gets the semantic metric and validation without them
             does not pay for the head. ``winograd=True`` runs the 3x3 convolutions of CPU
@@ -167,14 +166,16 @@ class TGRIP(BaseModel):
 
         self.postprocess_cfg = _cfg(postprocess) or {}
         self.test_cfg = _cfg(test_cfg) or {}
-        known = ('postprocess', 'semantic') + tuple(k for k, _ in INFERENCE_REWRITES)
+        known = ('semantic', ) + tuple(k for k, _ in INFERENCE_REWRITES)
+        if 'postprocess' in self.test_cfg:  # one home for the post-processing settings
+            raise ValueError('TGRIP: test_cfg.postprocess is not read; set model.postprocess '
+                             '(e.g. --cfg-options model.postprocess.conf_threshold=0.2)')
         for key in self.test_cfg:
             if key not in known:
                 near = difflib.get_close_matches(str(key), known, n=1)
                 raise ValueError(f'TGRIP: unknown test_cfg key {key!r}'
                                  + (f'; did you mean {near[0]!r}?' if near else '')
                                  + f' (known: {", ".join(known)})')
-        self.postprocess_cfg.update(self.test_cfg.get('postprocess', {}))
         if self.postprocess_cfg.get('nms_kernel', 0) is None:
             self.postprocess_cfg.setdefault('spatial_extent',
                                             float(max(abs(v) for v in self.bev_grid['xbound'][:2])))
