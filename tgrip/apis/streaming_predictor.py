@@ -139,7 +139,7 @@ class StreamingPredictor:
         self.warmup = warmup
         self.max_gap_s = float(max_gap_s)
         if cam_order is None:
-            from tgrip.datasets.nuscenes_constants import CAM_ORDER
+            from tgrip.structures.nuscenes_constants import CAM_ORDER
             cam_order = CAM_ORDER
         self.cam_order = list(cam_order)
         self.bev_grid = dict(getattr(model, 'bev_grid', None) or dataset_cfg.get('bev_grid'))

@@ -22,7 +22,7 @@ import numpy as np
 from mmengine.dataset import BaseDataset
 from mmengine.logging import print_log
 
-from tgrip.datasets.nuscenes_constants import CAM_ORDER, VEHICLE_CATEGORIES
+from tgrip.structures.nuscenes_constants import CAM_ORDER, VEHICLE_CATEGORIES
 from tgrip.registry import DATASETS
 from tgrip.utils.safe_pickle import load_info_file, safe_pickle_loads
 

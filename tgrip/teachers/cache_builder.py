@@ -25,7 +25,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 
 from mmengine import dist
 
-from tgrip.datasets.nuscenes_constants import VEHICLE_CATEGORIES
+from tgrip.structures.nuscenes_constants import VEHICLE_CATEGORIES
 from tgrip.utils.safe_pickle import load_info_file
 
 from .cache_build_lock import CacheBuildLock

@@ -25,7 +25,7 @@ from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from tgrip.datasets.nuscenes_constants import VEHICLE_CATEGORIES
+from tgrip.structures.nuscenes_constants import VEHICLE_CATEGORIES
 from tgrip.geometry import inverse_rigid, quaternion_to_rotation
 
 __all__ = ['box_corners', 'project_boxes', 'plan_sample', 'square_crop', 'CROP_MODES',

@@ -26,7 +26,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 from pyquaternion import Quaternion
 
-from tgrip.datasets.nuscenes_constants import CAM_ORDER
+from tgrip.structures.nuscenes_constants import CAM_ORDER
 
 INFO_VERSION = 1
 SPLITS = {

@@ -10,7 +10,7 @@ this convention.
 import numpy as np
 from mmcv.transforms import BaseTransform
 
-from tgrip.datasets.nuscenes_constants import VEHICLE_CATEGORIES
+from tgrip.structures.nuscenes_constants import VEHICLE_CATEGORIES
 from tgrip.geometry import (boxes_bottom_corners, check_matrix, inverse_rigid, metric_to_cell,
                             parse_bev_grid, rasterize_footprints, yaw_only)
 from tgrip.registry import TRANSFORMS

@@ -14,7 +14,7 @@ import numpy as np
 from mmcv.transforms import BaseTransform
 from PIL import Image, ImageFile
 
-from tgrip.datasets.nuscenes_constants import CAM_ORDER
+from tgrip.structures.nuscenes_constants import CAM_ORDER
 from tgrip.geometry.image_affine import resize_matrix
 from tgrip.geometry.transforms import check_matrix
 from tgrip.registry import TRANSFORMS
