@@ -84,8 +84,24 @@ from .temporal_self_attention import bev_reference_points
 PILLAR_XY = ('gt_sample', 'cell_centre')
 PROJECTIONS = ('default', 'official')
 AUG_ORDERS = ('present_first', 'after_ego')
+POSE_INVERSES = ('solve', 'rigid')
 
-__all__ = ['BEVFormerEncoder']
+
+def rigid_inverse(matrix: torch.Tensor) -> torch.Tensor:
+    """Closed-form inverse of rigid 4x4 transforms ``[R t; 0 1]`` -> ``[R^T, -R^T t; 0 1]``.
+
+    Args:
+        matrix (Tensor): (..., 4, 4) with an orthonormal rotation block and last row (0, 0, 0, 1).
+
+    Returns:
+        Tensor: (..., 4, 4), the same dtype.
+    """
+    rot_t = matrix[..., :3, :3].transpose(-1, -2)
+    trans = -(rot_t @ matrix[..., :3, 3:])
+    top = torch.cat([rot_t, trans], -1)  # (..., 3, 4)
+    return torch.cat([top, matrix[..., 3:, :]], -2)
+
+__all__ = ['BEVFormerEncoder', 'rigid_inverse']
 
 DEFAULT_PILLAR_HEIGHTS = tuple(float(z) for z in np.linspace(-3.375, 5.375, 8))
 
@@ -121,6 +137,11 @@ class BEVFormerEncoder(nn.Module):
         aug_order (str): ``'present_first'`` (default) or ``'after_ego'``.
         with_cp (bool): activation checkpointing of every layer of every frame in training
             (recomputed in the backward pass; same result, RNG state preserved for dropout).
+        pose_inverse (str): how the projection inverts ``ego2present`` and ``cam2ego``:
+            ``'solve'`` (default, ``torch.linalg.solve`` / ``inv``, any invertible matrix) or
+            ``'rigid'`` (closed form ``[R t] -> [R^T, -R^T t]``, exact for rigid transforms only,
+            which calibration and ego poses are; ONNX has no matrix solve, so exported graphs
+            use it). Same result to float rounding on rigid inputs.
     """
 
     def __init__(self, bev_grid: dict, embed_dims: int = 128, num_layers: int = 6,
@@ -130,12 +151,14 @@ class BEVFormerEncoder(nn.Module):
                  history_no_grad: bool = False, eps: float = 1e-5,
                  layer_cfg: Optional[dict] = None, query_as_pos: bool = False,
                  pillar_xy: str = 'gt_sample', projection: str = 'default',
-                 aug_order: str = 'present_first', with_cp: bool = False):
+                 aug_order: str = 'present_first', with_cp: bool = False,
+                 pose_inverse: str = 'solve'):
         super().__init__()
         self.with_cp = bool(with_cp)
         for name, value, allowed in (('pillar_xy', pillar_xy, PILLAR_XY),
                                      ('projection', projection, PROJECTIONS),
-                                     ('aug_order', aug_order, AUG_ORDERS)):
+                                     ('aug_order', aug_order, AUG_ORDERS),
+                                     ('pose_inverse', pose_inverse, POSE_INVERSES)):
             if value not in allowed:
                 raise ValueError(f'BEVFormerEncoder: {name} must be one of {allowed}, got '
                                  f'{value!r}')
@@ -143,6 +166,7 @@ class BEVFormerEncoder(nn.Module):
         self.pillar_xy = pillar_xy
         self.projection = projection
         self.aug_order = aug_order
+        self.pose_inverse = pose_inverse
         self.bev_grid = dict(bev_grid)
         self.bev_h, self.bev_w = bev_grid_size(bev_grid)
         self.embed_dims = embed_dims
@@ -244,11 +268,19 @@ class BEVFormerEncoder(nn.Module):
                 bev_aug = torch.eye(4, dtype=dtype, device=device).expand(bs, 4, 4)
             ego2present = ego2present.to(dtype)
             aug = bev_aug.to(dtype)[:, None]
-            if self.aug_order == 'present_first':
+            if self.pose_inverse == 'rigid':
+                present2ego_t = rigid_inverse(ego2present)
+                if self.aug_order == 'present_first':
+                    aug2ego_t = present2ego_t @ aug  # inv(E_t) A, (B, T, 4, 4)
+                else:
+                    aug2ego_t = aug @ present2ego_t  # A inv(E_t)
+                aug2cam = rigid_inverse(cam2ego.to(dtype)) @ aug2ego_t[:, :, None]  # (B,T,N,4,4)
+            elif self.aug_order == 'present_first':
                 aug2ego_t = torch.linalg.solve(ego2present, aug)  # inv(E_t) A, (B, T, 4, 4)
+                aug2cam = torch.linalg.solve(cam2ego.to(dtype), aug2ego_t[:, :, None])
             else:
                 aug2ego_t = aug @ torch.linalg.inv(ego2present)  # A inv(E_t)
-            aug2cam = torch.linalg.solve(cam2ego.to(dtype), aug2ego_t[:, :, None])  # (B,T,N,4,4)
+                aug2cam = torch.linalg.solve(cam2ego.to(dtype), aug2ego_t[:, :, None])
             if self.projection == 'default':
                 proj = cam2img.to(dtype) @ aug2cam[..., :3, :]  # (B, T, N, 3, 4)
                 uvw = torch.einsum('btnij,pj->btnpi', proj, self.pillar_points(device, dtype))
@@ -319,7 +351,7 @@ class BEVFormerEncoder(nn.Module):
         # The SCA's re-batching depends only on the frame's projections: computed once per frame
         # and shared by the layers (when they all use SpatialCrossAttention).
         share_plan = all(isinstance(getattr(layer, 'cross_attn', None), SpatialCrossAttention)
-                         for layer in self.layers)
+                         and layer.cross_attn.plan_mode == 'sparse' for layer in self.layers)
         outputs, prev = [], None
         for t in range(num_frames):
             past = t < num_frames - 1

@@ -38,12 +38,15 @@ class BEVFormerLayer(nn.Module):
         dropout (float): dropout of the attentions and the FFN.
         self_attn_cfg (dict, optional): overrides for the TSA config.
         cross_attn_cfg (dict, optional): overrides for the SCA config.
+        ffn_chunk (int, optional): queries per chunk of the inference feed-forward (see
+            :meth:`feed_forward`); None = always one pass (exported graphs).
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_points_self: int = 8,
                  num_z_anchors: int = 8, num_points_cross: int = 1, num_feature_levels: int = 1,
                  ffn_dims: int = 1024, dropout: float = 0.1,
-                 self_attn_cfg: Optional[dict] = None, cross_attn_cfg: Optional[dict] = None):
+                 self_attn_cfg: Optional[dict] = None, cross_attn_cfg: Optional[dict] = None,
+                 ffn_chunk: Optional[int] = 512):
         super().__init__()
         self.embed_dims = embed_dims
         tsa = dict(type='TemporalSelfAttention', embed_dims=embed_dims, num_heads=num_heads,
@@ -59,9 +62,9 @@ class BEVFormerLayer(nn.Module):
             nn.Linear(embed_dims, ffn_dims), nn.ReLU(inplace=True), nn.Dropout(dropout),
             nn.Linear(ffn_dims, embed_dims), nn.Dropout(dropout))
         self.norms = nn.ModuleList([nn.LayerNorm(embed_dims) for _ in range(3)])
-        # queries per chunk of the inference feed-forward (:meth:`feed_forward`): a 2 MB
+        # queries per chunk of the inference feed-forward (:meth:`feed_forward`): 512 = a 2 MB
         # hidden block at ffn_dims 1024
-        self.ffn_chunk = 512
+        self.ffn_chunk = ffn_chunk
 
     def init_weights(self):
         """Re-initialise: the attentions' own init, PyTorch defaults for the FFN and norms."""
@@ -116,7 +119,8 @@ class BEVFormerLayer(nn.Module):
         row (eval dropout is the identity); the result equals ``self.ffn`` to float rounding.
         """
         first, second = self.ffn[0], self.ffn[3]
-        if (torch.is_grad_enabled() or self.training or query.dtype not in FFN_DTYPES
+        if (self.ffn_chunk is None or torch.is_grad_enabled() or self.training
+                or query.dtype not in FFN_DTYPES
                 or torch.is_autocast_enabled(query.device.type)
                 or first.weight.dtype != query.dtype):
             return self.ffn(query)

@@ -13,6 +13,14 @@ and added back as rows of the flattened (B*Q, C) map (``index_select`` / ``index
 in the paper configuration (6 cameras, 40 000 queries, C = 128, 1 thread) 2.5 and 3.7 ms
 against 21 and 22 ms for the same ``gather`` / ``scatter_add_`` along dim 2 / 1 of an expanded
 view, with bit-identical results (scratch micro-timing, 2-core AMD EPYC).
+
+``plan_mode='dense'`` is the exportable form (``tools/deployment/export_onnx.py``): the number
+of queries a camera sees depends on the calibration and ego poses, which an exported graph takes
+as inputs, so there is no static size to re-batch to. The dense plan runs every query in every
+camera (K = Q, no sort, no gather / scatter) with the anchor mask, zeroes the outputs of the
+queries a camera does not see and sums over the cameras. Same result to float rounding; the
+deformable attention then does N*Q instead of N*K_max query rows (6 cameras: several times the
+sampling work of the sparse plan).
 """
 from typing import List, Optional, Sequence, Tuple
 
@@ -22,7 +30,11 @@ from torch import nn
 from tgrip.models.layers import MSDeformAttn3D
 from tgrip.registry import MODELS
 
-__all__ = ['SpatialCrossAttention']
+__all__ = ['SpatialCrossAttention', 'PLAN_MODES']
+
+# 'sparse': each camera's visible queries re-batched (data-dependent size); 'dense': all queries
+# in every camera, masked (static shapes: exportable)
+PLAN_MODES = ('sparse', 'dense')
 
 
 @MODELS.register_module()
@@ -38,18 +50,27 @@ class SpatialCrossAttention(nn.Module):
         dropout (float): on the projected output before the residual.
         mask_invalid_points (bool): anchors that do not project into a camera get no attention
             weight in that camera (see :class:`MSDeformAttn3D`).
+        plan_mode (str): ``'sparse'`` (default, :meth:`camera_plan`) or ``'dense'`` (static
+            shapes, for exported graphs; see the module docstring).
+        sampling (str): ``'gather'`` or ``'grid_sample'`` (exportable), see
+            :class:`tgrip.models.layers.MSDeformAttn`.
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_levels: int = 1,
                  num_z_anchors: int = 8, points_per_anchor: int = 1, dropout: float = 0.1,
-                 mask_invalid_points: bool = True):
+                 mask_invalid_points: bool = True, plan_mode: str = 'sparse',
+                 sampling: str = 'gather'):
         super().__init__()
+        if plan_mode not in PLAN_MODES:
+            raise ValueError(f'SpatialCrossAttention: plan_mode must be one of {PLAN_MODES}, '
+                             f'got {plan_mode!r}')
+        self.plan_mode = plan_mode
         self.embed_dims = embed_dims
         self.num_levels = num_levels
         self.deformable_attention = MSDeformAttn3D(
             embed_dims=embed_dims, num_heads=num_heads, num_levels=num_levels,
             num_z_anchors=num_z_anchors, points_per_anchor=points_per_anchor,
-            mask_invalid_points=mask_invalid_points, output_proj=False)
+            mask_invalid_points=mask_invalid_points, output_proj=False, sampling=sampling)
         self.output_proj = nn.Linear(embed_dims, embed_dims)
         self.dropout = nn.Dropout(dropout)
         self.init_weights()
@@ -122,12 +143,16 @@ class SpatialCrossAttention(nn.Module):
                 offsets and weights.
             plan (dict, optional): :meth:`camera_plan` of ``reference_points_cam`` and
                 ``bev_mask``, when the caller shares it between layers; computed here if None.
+                Not used by ``plan_mode='dense'``.
 
         Returns:
             Tensor: (B, Q, C) = query + dropout(output_proj(mean over the cameras that see it)).
         """
         bs, num_query, ch = query.shape
         num_cams = value.shape[1]
+        if self.plan_mode == 'dense':
+            return self._forward_dense(query, value, spatial_shapes, reference_points_cam,
+                                       bev_mask, query_pos)
         if plan is None:
             plan = self.camera_plan(reference_points_cam, bev_mask)
         max_len = plan['index'].shape[-1]
@@ -147,4 +172,26 @@ class SpatialCrossAttention(nn.Module):
         summed = out.new_zeros(bs * num_query, ch).index_add_(
             0, plan['filled_rows'], filled).view(bs, num_query, ch)
         out = self.output_proj(summed / plan['hits'][..., None].to(out.dtype))
+        return query + self.dropout(out)
+
+    def _forward_dense(self, query: torch.Tensor, value: torch.Tensor,
+                       spatial_shapes: Sequence[Sequence[int]],
+                       reference_points_cam: torch.Tensor, bev_mask: torch.Tensor,
+                       query_pos: Optional[torch.Tensor]) -> torch.Tensor:
+        """:meth:`forward` with the dense plan: every query in every camera (shapes as there)."""
+        bs, num_query, ch = query.shape
+        num_cams, num_z = value.shape[1], bev_mask.shape[-1]
+        steer = query if query_pos is None else query + query_pos
+        q = steer[:, None].expand(bs, num_cams, num_query, ch).reshape(bs * num_cams, num_query,
+                                                                        ch)
+        out = self.deformable_attention(
+            q, reference_points_cam.reshape(bs * num_cams, num_query, num_z, 2),
+            value.reshape(bs * num_cams, value.shape[2], ch), spatial_shapes,
+            point_mask=bev_mask.reshape(bs * num_cams, num_query, num_z))
+        visible = bev_mask.any(-1)  # (B, N, Q)
+        # where, not a multiply: the output of a query without valid anchors is discarded
+        out = torch.where(visible[..., None], out.view(bs, num_cams, num_query, ch),
+                          out.new_zeros(()))
+        hits = visible.sum(1).clamp(min=1)  # (B, Q) cameras that see each query
+        out = self.output_proj(out.sum(1) / hits[..., None].to(out.dtype))
         return query + self.dropout(out)

@@ -46,14 +46,17 @@ class TemporalSelfAttention(nn.Module):
         num_heads (int): M.
         num_points (int): P per head and per value level.
         dropout (float): on the attention output before the residual.
+        sampling (str): ``'gather'`` or ``'grid_sample'`` (exportable), see
+            :class:`tgrip.models.layers.MSDeformAttn`.
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_points: int = 8,
-                 dropout: float = 0.1):
+                 dropout: float = 0.1, sampling: str = 'gather'):
         super().__init__()
         self.embed_dims = embed_dims
         self.attn = MSDeformAttn(embed_dims=embed_dims, num_heads=num_heads, num_levels=2,
-                                 num_points=num_points, query_dims=2 * embed_dims)
+                                 num_points=num_points, query_dims=2 * embed_dims,
+                                 sampling=sampling)
         self.dropout = nn.Dropout(dropout)
 
     def init_weights(self):

@@ -29,9 +29,11 @@ from .weighted_row_sum import weighted_row_sum
 
 __all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch', 'ms_deform_attn_fast',
            'ms_deform_attn_gather', 'gather_pixels', 'pixel_table', 'PixelTable',
-           'use_gather_path', 'reference_attention', 'MSDeformAttn']
+           'use_gather_path', 'reference_attention', 'MSDeformAttn', 'SAMPLING_MODES']
 
 SpatialShapes = Union[torch.Tensor, Sequence[Sequence[int]]]
+# how MSDeformAttn samples: the fast CPU gather, or grid_sample only (exportable to ONNX)
+SAMPLING_MODES = ('gather', 'grid_sample')
 
 _MMCV_FUNCTION = None  # resolved lazily: None = not tried yet, False = unavailable
 _USE_REFERENCE = False  # True inside ``reference_attention()``: the per-level reference path
@@ -403,12 +405,21 @@ class MSDeformAttn(nn.Module):
         value_proj (bool): project the values with a Linear(C, C).
         output_proj (bool): project the output with a Linear(C, C).
         im2col_step (int): forwarded to mmcv's kernel when it is used.
+        sampling (str): ``'gather'`` (default): the weighted-gather path on CPU
+            (:func:`gather_pixels`; mmcv's kernel on CUDA when installed); ``'grid_sample'``:
+            always the per-level ``F.grid_sample`` reference (:func:`ms_deform_attn_pytorch`),
+            whose ops all have standard ONNX equivalents (``GridSample``, opset >= 16), for
+            exported graphs (``tools/deployment/export_onnx.py``). Same result to float rounding.
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_levels: int = 1,
                  num_points: int = 4, query_dims: Optional[int] = None, value_proj: bool = True,
-                 output_proj: bool = True, im2col_step: int = 64):
+                 output_proj: bool = True, im2col_step: int = 64, sampling: str = 'gather'):
         super().__init__()
+        if sampling not in SAMPLING_MODES:
+            raise ValueError(f'MSDeformAttn: sampling must be one of {SAMPLING_MODES}, got '
+                             f'{sampling!r}')
+        self.sampling_mode = sampling
         if embed_dims % num_heads:
             raise ValueError(f'embed_dims ({embed_dims}) must be divisible by num_heads '
                              f'({num_heads})')
@@ -565,7 +576,7 @@ class MSDeformAttn(nn.Module):
         bs, num_query, _ = query.shape
         m, lv, p = self.num_heads, self.num_levels, self.num_points
         v = self.project_value(value, value_padding_mask)
-        if use_gather_path(v):
+        if self.sampling_mode == 'gather' and use_gather_path(v):
             out = self.gather(query, reference_points, v, _shape_list(spatial_shapes))
         else:
             weights = self._weights(query)
@@ -577,7 +588,10 @@ class MSDeformAttn(nn.Module):
             offsets = offsets / self._normaliser(spatial_shapes, offsets)[
                 None, None, None, :, None]
             locations = reference_points[:, :, None, :, None, :].to(loc_dtype) + offsets
-            out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
+            if self.sampling_mode == 'grid_sample':
+                out = ms_deform_attn_pytorch(v, spatial_shapes, locations, weights)
+            else:
+                out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
         if self.output_proj is not None:
             out = self.output_proj(out)
         return out

@@ -13,7 +13,8 @@ import torch
 from tgrip.registry import MODELS
 
 from .ms_deform_attn import (MSDeformAttn, SpatialShapes, _level_sizes, _shape_list,
-                             head_directions, ms_deform_attn, use_gather_path)
+                             head_directions, ms_deform_attn, ms_deform_attn_pytorch,
+                             use_gather_path)
 
 __all__ = ['MSDeformAttn3D']
 
@@ -36,19 +37,19 @@ class MSDeformAttn3D(MSDeformAttn):
         mask_invalid_points (bool): in :meth:`forward`, anchors flagged invalid by ``point_mask``
             get no attention weight (masked softmax). Off, they are sampled like the rest
             (BEVFormer); either way samples outside the image read zeros.
-        value_proj, output_proj, im2col_step: as in :class:`MSDeformAttn`.
+        value_proj, output_proj, im2col_step, sampling: as in :class:`MSDeformAttn`.
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_levels: int = 1,
                  num_z_anchors: int = 8, points_per_anchor: int = 1,
                  mask_invalid_points: bool = True, value_proj: bool = True,
-                 output_proj: bool = False, im2col_step: int = 64):
+                 output_proj: bool = False, im2col_step: int = 64, sampling: str = 'gather'):
         self.num_z_anchors = num_z_anchors
         self.points_per_anchor = points_per_anchor
         self.mask_invalid_points = mask_invalid_points
         super().__init__(embed_dims=embed_dims, num_heads=num_heads, num_levels=num_levels,
                          num_points=num_z_anchors * points_per_anchor, value_proj=value_proj,
-                         output_proj=output_proj, im2col_step=im2col_step)
+                         output_proj=output_proj, im2col_step=im2col_step, sampling=sampling)
         # one pass: chunks of the spatial cross-attention's queries (6 cameras x 12 000 queries
         # x 32 points) were slower in the paper configuration (0.20-0.66 s against 0.19-0.23 s
         # per call in one pass; scratch timings, 2-core AMD EPYC, 1 thread, chunks of 2^13 to
@@ -118,7 +119,7 @@ class MSDeformAttn3D(MSDeformAttn):
             raise ValueError(f'reference_points has {reference_points.shape[-2]} anchors, '
                              f'expected num_z_anchors={z}')
         v = self.project_value(value, value_padding_mask)
-        if use_gather_path(v):
+        if self.sampling_mode == 'gather' and use_gather_path(v):
             out = self.gather(query, reference_points, v, _shape_list(spatial_shapes),
                               point_mask if self.mask_invalid_points else None)
         else:
@@ -129,7 +130,10 @@ class MSDeformAttn3D(MSDeformAttn):
             norm = self._normaliser(spatial_shapes, offsets)[None, None, None, :, None, None]
             ref = reference_points[:, :, None, None, :, None, :].to(loc_dtype)
             locations = (ref + offsets / norm).view(bs, num_query, m, lv, z * k, 2)
-            out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
+            if self.sampling_mode == 'grid_sample':
+                out = ms_deform_attn_pytorch(v, spatial_shapes, locations, weights)
+            else:
+                out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
         if self.output_proj is not None:
             out = self.output_proj(out)
         return out

@@ -14,7 +14,8 @@ def mat_to_pose_vec(mat: Tensor) -> Tensor:
     """(..., 4, 4) rigid transforms -> (..., 6) ``(tx, ty, tz, rx, ry, rz)`` (metres, radians)."""
     r = mat[..., :3, :3]
     rx = torch.atan2(-r[..., 1, 2], r[..., 2, 2])
-    ry = torch.atan2(r[..., 0, 2], torch.hypot(r[..., 1, 2], r[..., 2, 2]))
+    # sqrt of the sum of squares, not torch.hypot: ONNX has no hypot (the entries are <= 1)
+    ry = torch.atan2(r[..., 0, 2], (r[..., 1, 2].square() + r[..., 2, 2].square()).sqrt())
     rz = torch.atan2(-r[..., 0, 1], r[..., 0, 0])
     return torch.cat([mat[..., :3, 3], torch.stack([rx, ry, rz], dim=-1)], dim=-1)
 
