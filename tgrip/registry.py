@@ -38,7 +38,8 @@ __all__ = [
     'RUNNERS', 'RUNNER_CONSTRUCTORS', 'HOOKS', 'DATASETS', 'DATA_SAMPLERS', 'TRANSFORMS', 'MODELS',
     'WEIGHT_INITIALIZERS', 'OPTIMIZERS', 'OPTIM_WRAPPERS', 'OPTIM_WRAPPER_CONSTRUCTORS',
     'PARAM_SCHEDULERS', 'METRICS', 'EVALUATOR', 'TASK_UTILS', 'VISUALIZERS', 'VISBACKENDS',
-    'LOG_PROCESSORS', 'INFERENCERS', 'FUNCTIONS', 'LOOPS', 'MODEL_WRAPPERS', 'TEACHERS'
+    'LOG_PROCESSORS', 'INFERENCERS', 'FUNCTIONS', 'LOOPS', 'MODEL_WRAPPERS', 'TEACHERS',
+    'RUNTIME_BACKENDS'
 ]
 
 RUNNERS = Registry('runner', parent=MMENGINE_RUNNERS, scope='tgrip', locations=['tgrip.engine'])
@@ -91,3 +92,7 @@ FUNCTIONS = Registry('function', parent=MMENGINE_FUNCTIONS, scope='tgrip',
 
 # Semantic teachers: frozen vision-language towers that embed vehicle crops offline.
 TEACHERS = Registry('teacher', scope='tgrip', locations=['tgrip.teachers'])
+
+# Runtime backends: run exported ONNX graphs (tools/deployment/export_onnx.py) with the outputs
+# of the torch model's inference forward (ONNX Runtime, OpenVINO).
+RUNTIME_BACKENDS = Registry('runtime backend', scope='tgrip', locations=['tgrip.apis.backends'])

@@ -105,11 +105,16 @@ class StreamingPredictor:
         max_gap_s (float): the largest timestamp step (seconds) still treated as the next
             frame; nuScenes key frames are 0.5 s apart. Default 1.0.
         cam_order (list[str], optional): camera order; default the dataset's.
+        backend (RuntimeBackend, optional): run the network on the two graphs of a streaming
+            export (:class:`tgrip.apis.RuntimeBackend`: image encoder per frame, BEV graph per
+            window) instead of the model; the model still gives the preprocessing and the
+            post-processing. None = the PyTorch model.
     """
 
     def __init__(self, model, pipeline: Optional[Sequence[dict]] = None,
                  num_frames: Optional[int] = None, warmup: str = 'repeat',
-                 max_gap_s: float = 1.0, cam_order: Optional[Sequence[str]] = None):
+                 max_gap_s: float = 1.0, cam_order: Optional[Sequence[str]] = None,
+                 backend=None):
         if warmup not in WARMUP_MODES:
             raise ValueError(f'StreamingPredictor: warmup must be one of {WARMUP_MODES}, got '
                              f'{warmup!r}')
@@ -131,6 +136,10 @@ class StreamingPredictor:
         if num_frames < 1:
             raise ValueError(f'StreamingPredictor: num_frames must be >= 1, got {num_frames}')
         self.model = model
+        if backend is not None and backend.split != 'streaming':
+            raise ValueError(f'StreamingPredictor: the backend holds a {backend.split!r} export; '
+                             'it needs the streaming split (image encoder + BEV graph)')
+        self.backend = backend
         # the model's own eval forward then also computes image features frame by frame, so
         # it and this predictor agree bit for bit (not only to float rounding of the batch)
         model.img_feats_per_frame = True
@@ -222,8 +231,16 @@ class StreamingPredictor:
     # ------------------------------------------------------------------ network
     def forward_features(self, levels: List[Tensor], inputs: Dict[str, Tensor],
                          img_shape: Sequence[int]) -> Dict[str, Tensor]:
-        """:func:`forward_from_img_feats` with this predictor's model."""
+        """:func:`forward_from_img_feats` with this predictor's model (or backend)."""
+        if self.backend is not None:
+            return self.backend.forward_from_img_feats(levels, inputs)
         return forward_from_img_feats(self.model, levels, inputs, img_shape)
+
+    def image_features(self, imgs: Tensor) -> List[Tensor]:
+        """``model.extract_img_feats`` (or the backend's image-encoder graph) of one frame."""
+        if self.backend is not None:
+            return self.backend.extract_img_feats(imgs)
+        return self.model.extract_img_feats(imgs)
 
     def _data_sample(self, outputs: Dict[str, Tensor], meta: dict) -> BEVDataSample:
         instances = predict_instances(outputs['segmentation'], outputs['flow'],
@@ -253,7 +270,7 @@ class StreamingPredictor:
         timings['load'] = 1000.0 * (time.perf_counter() - start)
 
         start = time.perf_counter()
-        frame['feats'] = self.model.extract_img_feats(frame.pop('imgs'))
+        frame['feats'] = self.image_features(frame.pop('imgs'))
         _sync(device)
         timings['image_features'] = 1000.0 * (time.perf_counter() - start)
         past = list(self._frames) if self.num_frames > 1 else []

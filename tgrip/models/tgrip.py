@@ -196,6 +196,9 @@ class TGRIP(BaseModel):
     # ------------------------------------------------------------------ forward
     # eval: run the backbone frame by frame (set by tgrip.apis.StreamingPredictor)
     img_feats_per_frame = False
+    # eval: a runtime backend that computes _forward's outputs from exported graphs (set by
+    # tgrip.apis.attach_runtime_backend; None = this PyTorch module)
+    runtime_backend = None
 
     def extract_img_feats(self, imgs: Tensor) -> List[Tensor]:
         """Backbone + neck of every image; independent of the poses (streaming keeps them).
@@ -277,6 +280,12 @@ class TGRIP(BaseModel):
             [0, 1] (sigmoid already applied), ``offsets`` (B, T_out, 2, H, W) if the head has
             them, and ``semantic`` (B, D, H, W) (present frame) when the semantic head runs.
         """
+        if self.runtime_backend is not None and not self.training:
+            # the exported graphs compute the outputs (tgrip.apis.attach_runtime_backend)
+            if with_semantic:
+                raise ValueError('TGRIP: the exported graphs of the runtime backend have no '
+                                 'semantic head; set test_cfg.semantic=False')
+            return dict(self.runtime_backend(inputs))
         feats = self.extract_feat(inputs)
         outputs = dict(self.head(feats))
         if with_semantic is None:
