@@ -1,0 +1,202 @@
+"""ONNX export of the demo model: the exportable forms equal the default model, the graphs hold
+only default-domain ops, ONNX Runtime and OpenVINO equal PyTorch eager (full and streaming
+splits), the streaming graphs equal the full graph, and failures leave no graph behind."""
+import os
+import os.path as osp
+
+import pytest
+import torch
+from mmengine.config import Config
+
+from conftest import REPO_ROOT
+from tests.fixtures.tools import load_tool
+
+onnx = pytest.importorskip('onnx', reason='the deploy extra (pip install -e .[deploy]) is not '
+                           'installed')
+pytest.importorskip('onnxruntime', reason='the deploy extra is not installed')
+pytest.importorskip('openvino', reason='the deploy extra is not installed')
+
+from tgrip.apis import (BackendError, ExportError, StreamingPredictor,  # noqa: E402
+                        attach_runtime_backend, build_backend, build_export_model,
+                        export_from_config, export_model_cfg, graph_domains, init_model,
+                        scene_frame_infos)
+from tgrip.apis.onnx_export import example_inputs  # noqa: E402
+from tgrip.utils import resolve_config_refs  # noqa: E402
+
+DEMO_CFG = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
+BACKENDS = ('onnxruntime', 'openvino')
+# max |runtime - eager| / std(eager) per output (docs/deployment.md)
+TOL = 1e-4
+
+
+def rel_err(ours, ref):
+    return {k: float((ours[k] - ref[k]).abs().max() / ref[k].std()) for k in ref}
+
+
+@pytest.fixture(scope='module')
+def demo(demo_dataroot, tmp_path_factory):
+    """The seeded demo model, a test window, its eager outputs and both exports."""
+    cfg = resolve_config_refs(Config.fromfile(DEMO_CFG))
+    for split in ('train', 'val', 'test'):
+        cfg[f'{split}_dataloader'].dataset.data_root = demo_dataroot + '/'
+    torch.manual_seed(0)
+    model = init_model(cfg, None, 'cpu')
+    inputs = example_inputs(model, (112, 200))
+    with torch.no_grad():
+        ref = model._forward(inputs)
+    dirs = {}
+    for split in ('full', 'streaming'):
+        dirs[split] = str(tmp_path_factory.mktemp(f'onnx_{split}'))
+        export_from_config(cfg, model, dirs[split], split=split)
+    return dict(cfg=cfg, model=model, inputs=inputs, ref=ref, dirs=dirs)
+
+
+def test_export_forms_equal_the_default_model(demo):
+    """Dense camera plan, rigid inverses and grid_sample sampling: the same network."""
+    model = build_export_model(demo['cfg'], demo['model'])
+    enc = model.bev_encoder
+    assert enc.pose_inverse == 'rigid' and model.semantic_head is None
+    assert all(layer.cross_attn.plan_mode == 'dense' and layer.ffn_chunk is None
+               and layer.cross_attn.deformable_attention.sampling_mode == 'grid_sample'
+               and layer.self_attn.attn.sampling_mode == 'grid_sample' for layer in enc.layers)
+    assert demo['model'].bev_encoder.layers[0].cross_attn.plan_mode == 'sparse'
+    with torch.no_grad():
+        out = model._forward(demo['inputs'])
+    errors = rel_err(out, demo['ref'])
+    assert max(errors.values()) <= TOL, errors
+    # the queries a camera does not see really are a part of the window (the mask matters)
+    _, mask = enc.project_pillars(demo['inputs']['cam2img'], demo['inputs']['cam2ego'],
+                                  demo['inputs']['ego2present'], None, (112, 200))
+    visible = mask.any(-1).float().mean().item()
+    assert 0.05 < visible < 0.95
+
+
+def test_graphs_hold_only_default_domain_ops(demo):
+    for split, files in (('full', ['full.onnx']), ('streaming', ['image_encoder.onnx',
+                                                                 'bev.onnx'])):
+        assert sorted(f for f in os.listdir(demo['dirs'][split]) if f.endswith('.onnx')) \
+            == sorted(files)
+        for name in files:
+            path = osp.join(demo['dirs'][split], name)
+            assert set(graph_domains(path)) <= {'', 'ai.onnx'}, (name, graph_domains(path))
+            proto = onnx.load(path)
+            assert not proto.functions
+            assert all(o.version >= 17 for o in proto.opset_import if o.domain in ('', 'ai.onnx'))
+            ops = {n.op_type for n in proto.graph.node}
+            assert not ops & {'Inverse', 'NonZero', 'Loop', 'If'}, ops
+            if name != 'image_encoder.onnx':
+                assert 'GridSample' in ops  # the deformable attention is in the graph
+    for name in os.listdir(demo['dirs']['full']):  # no temporary file left
+        assert not name.endswith('.tmp'), name
+
+
+@pytest.mark.parametrize('split', ['full', 'streaming'])
+@pytest.mark.parametrize('backend', BACKENDS)
+def test_runtime_equals_eager(demo, backend, split):
+    runtime = build_backend(backend, demo['dirs'][split], num_threads=1)
+    out = runtime(demo['inputs'])
+    assert sorted(out) == sorted(demo['ref'])
+    for k, v in out.items():
+        assert v.shape == demo['ref'][k].shape and v.dtype == torch.float32
+    errors = rel_err(out, demo['ref'])
+    assert max(errors.values()) <= TOL, errors
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
+def test_streaming_graphs_equal_the_full_graph(demo, backend):
+    full = build_backend(backend, demo['dirs']['full'], 1)(demo['inputs'])
+    stream = build_backend(backend, demo['dirs']['streaming'], 1)(demo['inputs'])
+    errors = rel_err(stream, full)
+    assert max(errors.values()) <= TOL, errors
+
+
+def test_batch_of_two_runs_window_by_window(demo):
+    runtime = build_backend('onnxruntime', demo['dirs']['full'], 1)
+    other = example_inputs(None, (112, 200), seed=1)
+    batch = {k: torch.cat([demo['inputs'][k], other[k]]) for k in demo['inputs']}
+    out = runtime(batch)
+    single = runtime(other)
+    for k in out:
+        assert out[k].shape[0] == 2
+        torch.testing.assert_close(out[k][1:], single[k])
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
+def test_streaming_predictor_on_a_backend_over_a_scene(demo, backend):
+    model, cfg = demo['model'], demo['cfg']
+    frames = scene_frame_infos(cfg, None, split='val')
+    frames = [f for f in frames if f['scene_name'] == frames[0]['scene_name']]
+    eager = StreamingPredictor(model)
+    runtime = StreamingPredictor(model, backend=build_backend(backend, demo['dirs']['streaming'],
+                                                              1))
+    same_instances = 0
+    for info in frames:
+        a, b = eager(info), runtime(info)
+        assert a.window_tokens == b.window_tokens
+        errors = rel_err(b.outputs, a.outputs)
+        assert max(errors.values()) <= TOL, errors
+        seg_a, seg_b = a.data_sample.pred_segmentation, b.data_sample.pred_segmentation
+        assert (seg_a == seg_b).float().mean() >= 0.999
+        same_instances += int(torch.equal(a.data_sample.pred_instance,
+                                          b.data_sample.pred_instance))
+    assert same_instances >= len(frames) - 1, (same_instances, len(frames))
+    with pytest.raises(ValueError, match='streaming split'):
+        StreamingPredictor(model, backend=build_backend(backend, demo['dirs']['full'], 1))
+
+
+def test_predict_through_an_attached_backend(demo):
+    model = demo['model']
+    with torch.no_grad():
+        ref = model.predict(demo['inputs'])[0]
+    try:
+        runtime = attach_runtime_backend(model, 'openvino', demo['dirs']['full'])
+        assert model.runtime_backend is runtime
+        with torch.no_grad():
+            got = model.predict(demo['inputs'])[0]
+    finally:
+        attach_runtime_backend(model, 'torch')
+    assert model.runtime_backend is None
+    assert (got.pred_segmentation == ref.pred_segmentation).float().mean() >= 0.999
+    errors = rel_err(dict(flow=got.pred_flow), dict(flow=ref.pred_flow))
+    assert errors['flow'] <= TOL
+
+
+def test_export_errors_leave_no_graph(demo, tmp_path, monkeypatch):
+    cfg = demo['cfg']
+    with pytest.raises(FileNotFoundError, match='does not exist'):
+        export_from_config(cfg, str(tmp_path / 'missing.pth'), str(tmp_path / 'a'))
+    bad = cfg.copy()
+    bad.model = dict(cfg.model, bev_encoder=dict(
+        cfg.model.bev_encoder, layer_cfg=dict(cross_attn_cfg=dict(type='SomeAttention'))))
+    with pytest.raises(ExportError, match='no exportable form'):
+        export_model_cfg(bad.model)
+    with pytest.raises(ExportError, match='opset'):
+        export_from_config(cfg, demo['model'], str(tmp_path / 'b'), opset=16)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError('unsupported operator aten::something')
+    monkeypatch.setattr(torch.onnx, 'export', broken)
+    out = tmp_path / 'c'
+    with pytest.raises(ExportError, match='full.onnx failed: RuntimeError: unsupported'):
+        export_from_config(cfg, demo['model'], str(out))
+    assert os.listdir(out) == []  # neither the graph nor its temporary file nor graphs.json
+
+
+def test_backend_errors(tmp_path):
+    with pytest.raises(BackendError, match='graphs.json missing'):
+        build_backend('onnxruntime', str(tmp_path))
+    with pytest.raises(ValueError, match='unknown backend'):
+        build_backend('tensorrt', str(tmp_path))
+
+
+def test_export_tool_cli(demo, tmp_path, capsys):
+    main = load_tool('deployment/export_onnx').main
+    out = tmp_path / 'graphs'
+    assert main([DEMO_CFG, str(tmp_path / 'nope.pth'), '--out', str(out)]) == 1
+    assert 'checkpoint file' in capsys.readouterr().err and not out.exists()
+    ckpt = tmp_path / 'w.pth'
+    torch.save(dict(state_dict=demo['model'].state_dict()), ckpt)
+    assert main([DEMO_CFG, str(ckpt), '--out', str(out), '--split', 'streaming']) == 0
+    assert sorted(os.listdir(out)) == ['bev.onnx', 'graphs.json', 'image_encoder.onnx']
+    stream = build_backend('onnxruntime', str(out), 1)(demo['inputs'])
+    assert max(rel_err(stream, demo['ref']).values()) <= TOL
