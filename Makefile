@@ -15,11 +15,13 @@ export MPLBACKEND := Agg
 
 install: $(STAMP)
 
-# Re-install only when the requirements or setup.py change.
-$(STAMP): setup.py requirements/runtime.txt requirements/tests.txt
+# Re-install only when the requirements or setup.py change. The deploy extra (ONNX export, ONNX
+# Runtime, OpenVINO) is installed too, so `make test` covers the exported graphs.
+$(STAMP): setup.py requirements/runtime.txt requirements/tests.txt requirements/deploy.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip wheel setuptools
-	$(PY) -m pip install -q -r requirements/runtime.txt -r requirements/tests.txt
+	$(PY) -m pip install -q -r requirements/runtime.txt -r requirements/tests.txt \
+		-r requirements/deploy.txt
 	$(PY) -m pip install -q --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 

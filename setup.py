@@ -27,7 +27,8 @@ setup(
     package_data={'tgrip.testing': ['data/*.tsv']},
     python_requires='>=3.9',
     install_requires=read_requirements('runtime.txt'),
-    extras_require={'tests': read_requirements('tests.txt')},
+    extras_require={'tests': read_requirements('tests.txt'),
+                    'deploy': read_requirements('deploy.txt')},
     license='Apache-2.0',
     zip_safe=False,
 )

@@ -44,6 +44,11 @@ def parse_args(argv=None):
     parser.add_argument('--scale', type=int, default=3, help='pixels per BEV cell')
     parser.add_argument('--no-gif', action='store_true')
     parser.add_argument('--device', default='cpu')
+    parser.add_argument('--backend', default='torch',
+                        choices=['torch', 'onnxruntime', 'openvino'],
+                        help='run the network on PyTorch or on its exported streaming graphs')
+    parser.add_argument('--graph-dir', help='with --backend: a folder of streaming graphs of '
+                        'this checkpoint; default: export to a temporary folder')
     parser.add_argument('--cfg-options', nargs='+', action=DictAction)
     return parser.parse_args(argv)
 
@@ -63,7 +68,13 @@ def main(argv=None):
         frames = frames[:args.max_frames]
     ckpt = None if args.checkpoint.lower() == 'none' else args.checkpoint
     model = init_model(cfg, ckpt, args.device)
-    predictor = StreamingPredictor(model, warmup=args.warmup, max_gap_s=args.max_gap)
+    backend = None
+    if args.backend != 'torch':  # the image-encoder and BEV graphs of these weights
+        from tgrip.apis import load_runtime_backend
+        backend = load_runtime_backend(model, args.backend, args.graph_dir, cfg,
+                                       split='streaming')
+    predictor = StreamingPredictor(model, warmup=args.warmup, max_gap_s=args.max_gap,
+                                   backend=backend)
     out_dir = args.out_dir or osp.join(
         cfg.get('work_dir') or osp.join('work_dirs', osp.splitext(osp.basename(args.config))[0]),
         'stream', args.scene)
@@ -95,6 +106,7 @@ def main(argv=None):
               + ', '.join(f'{n} {v:.0f} ms' for n, v in result.timings_ms.items()))
     totals = [r['timings_ms']['total'] for r in records if r.get('state') == 'full']
     summary = dict(config=args.config, checkpoint=args.checkpoint, scene=args.scene,
+                   backend=args.backend,
                    frames=len(frames), num_frames=predictor.num_frames, warmup=args.warmup,
                    median_full_window_ms=statistics.median(totals) if totals else None,
                    records=records)

@@ -31,6 +31,12 @@ def parse_args(argv=None):
     parser.add_argument('--table-out', help='also write the printed metrics table to this file')
     parser.add_argument('--launcher', choices=['none', 'pytorch', 'slurm', 'mpi'],
                         default='none', help='job launcher')
+    parser.add_argument('--backend', default='torch',
+                        choices=['torch', 'onnxruntime', 'openvino'],
+                        help='run the network on PyTorch or on its exported ONNX graph')
+    parser.add_argument('--graph-dir', help='with --backend: a folder of exported graphs of '
+                        'this checkpoint (tools/deployment/export_onnx.py); default: export to '
+                        'a temporary folder')
     parser.add_argument('--local_rank', '--local-rank', type=int, default=0)
     args = parser.parse_args(argv)
     if 'LOCAL_RANK' not in os.environ:
@@ -70,6 +76,8 @@ def main(argv=None):
     setup_cpu_distributed(cfg, args.launcher)  # gloo when there is no GPU
     try:
         runner = Runner.from_cfg(cfg) if 'runner_type' not in cfg else RUNNERS.build(cfg)
+        if args.backend != 'torch':
+            use_runtime_backend(runner, cfg, args)
         metrics = runner.test()
     except BaseException:
         teardown_distributed(wait=False)
@@ -84,6 +92,14 @@ def main(argv=None):
                 f.write(table + '\n')
     teardown_distributed()  # every rank done before any exits (no-op without a group)
     return metrics
+
+
+def use_runtime_backend(runner, cfg: Config, args) -> None:
+    """Load the checkpoint, then let the model's test forward run on the exported graph
+    (exported from these weights unless ``--graph-dir`` holds an export)."""
+    from tgrip.apis import attach_runtime_backend
+    runner.load_or_resume()  # runner.test() does not load again
+    attach_runtime_backend(runner.model, args.backend, args.graph_dir, cfg=cfg)
 
 
 def format_results(metrics: dict, title: str = '') -> str:

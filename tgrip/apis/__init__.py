@@ -4,7 +4,7 @@ backend."""
 from .backends import (BACKEND_NAMES, BackendError, OnnxRuntimeBackend, OpenVINOBackend,
                        RuntimeBackend, build_backend)
 from .deploy import (BACKENDS, attach_runtime_backend, build_export_model, export_from_config,
-                     pipeline_img_shape)
+                     load_runtime_backend, pipeline_img_shape)
 from .export_graph import ExportGraph
 from .inference import init_model, load_model_weights, scene_frame_infos
 from .onnx_export import ExportError, export_model_cfg, export_onnx, graph_domains
@@ -18,4 +18,4 @@ __all__ = ['init_model', 'load_model_weights', 'StreamingPredictor', 'StreamResu
            'export_onnx', 'graph_domains', 'build_export_model', 'export_from_config',
            'pipeline_img_shape', 'attach_runtime_backend', 'BACKENDS', 'BACKEND_NAMES',
            'RuntimeBackend', 'OnnxRuntimeBackend', 'OpenVINOBackend', 'BackendError',
-           'build_backend']
+           'build_backend', 'load_runtime_backend']

@@ -12,7 +12,7 @@ from .onnx_export import (DEFAULT_OPSET, MANIFEST, ExportError, export_model_cfg
                           export_onnx)
 
 __all__ = ['pipeline_img_shape', 'build_export_model', 'export_from_config',
-           'attach_runtime_backend', 'BACKENDS']
+           'attach_runtime_backend', 'load_runtime_backend', 'BACKENDS']
 
 # every --backend choice
 BACKENDS = ('torch', *BACKEND_NAMES)
@@ -71,30 +71,27 @@ def export_from_config(cfg: Config, weights: Union[None, str, torch.nn.Module], 
                        num_frames=num_frames, num_cams=num_cams)
 
 
-def attach_runtime_backend(model, backend: str, graph_dir: Optional[str] = None,
-                           cfg: Optional[Config] = None, split: str = 'full',
-                           img_shape: Optional[Sequence[int]] = None,
-                           num_threads: Optional[int] = None):
-    """Make ``model`` (a loaded TGRIP) run its inference forward on ``backend``.
+def load_runtime_backend(model, backend: str, graph_dir: Optional[str] = None,
+                         cfg: Optional[Config] = None, split: str = 'full',
+                         img_shape: Optional[Sequence[int]] = None,
+                         num_threads: Optional[int] = None):
+    """The runtime backend ``backend`` on the exported graphs of ``model``'s weights.
 
     Args:
         model (TGRIP): loaded weights (the graphs are exported from them).
-        backend (str): ``'torch'`` (detach any backend), ``'onnxruntime'`` or ``'openvino'``.
+        backend (str): ``'onnxruntime'`` or ``'openvino'``.
         graph_dir (str, optional): a folder that already holds an export is used as it is
             (the caller vouches that it holds these weights); an empty or new one receives the
             export; None = a temporary folder that lives as long as the backend.
         cfg (Config, optional): the model's config (default ``model.cfg``).
-        split (str): ``'full'`` or ``'streaming'``.
+        split (str): ``'full'`` or ``'streaming'`` (for :class:`StreamingPredictor`).
         img_shape (tuple[int, int], optional): default the test pipeline's.
         num_threads (int, optional): runtime threads (default torch's).
 
     Returns:
-        RuntimeBackend | None: the backend now in ``model.runtime_backend``.
+        RuntimeBackend
     """
     inner = getattr(model, 'module', model)
-    if backend == 'torch':
-        inner.runtime_backend = None
-        return None
     tmp = None
     if graph_dir is None:
         tmp = tempfile.TemporaryDirectory(prefix='tgrip_graphs_')
@@ -102,10 +99,28 @@ def attach_runtime_backend(model, backend: str, graph_dir: Optional[str] = None,
     if not osp.isfile(osp.join(graph_dir, MANIFEST)):
         cfg = cfg if cfg is not None else getattr(inner, 'cfg', None)
         if cfg is None:
-            raise ExportError('attach_runtime_backend: give the config (cfg=...) or a folder '
-                              'of exported graphs')
+            raise ExportError('give the config (cfg=...) or a folder of exported graphs')
         export_from_config(cfg, inner, graph_dir, split=split, img_shape=img_shape)
     runtime = build_backend(backend, graph_dir, num_threads)
     runtime.tmp_dir = tmp  # removed with the backend
+    return runtime
+
+
+def attach_runtime_backend(model, backend: str, graph_dir: Optional[str] = None,
+                           cfg: Optional[Config] = None, split: str = 'full',
+                           img_shape: Optional[Sequence[int]] = None,
+                           num_threads: Optional[int] = None):
+    """Make ``model`` (a loaded TGRIP) run its inference forward (``_forward``, hence
+    ``predict`` and ``tools/test.py``) on ``backend``; ``'torch'`` detaches any backend. The
+    arguments are those of :func:`load_runtime_backend`.
+
+    Returns:
+        RuntimeBackend | None: the backend now in ``model.runtime_backend``.
+    """
+    inner = getattr(model, 'module', model)
+    runtime = None
+    if backend != 'torch':
+        runtime = load_runtime_backend(inner, backend, graph_dir, cfg, split, img_shape,
+                                       num_threads)
     inner.runtime_backend = runtime
     return runtime
