@@ -4,6 +4,7 @@
 ``python tools/benchmark.py --teacher CONFIG [--workers 0 2] [--crops 256] [--batch-size 64]``
 ``python tools/benchmark.py --model CONFIG [--batch-sizes 1 2] [--precisions fp32 bf16]``
 ``python tools/benchmark.py --metric CONFIG [--windows 24]``
+``python tools/benchmark.py --model CONFIG --backends torch onnxruntime openvino [--warmup 0]``
 
 Sections (each optional, several may be given):
     --data CONFIG     windows/s of the full training pipeline (dataset + transforms + collate)
@@ -32,6 +33,10 @@ Sections (each optional, several may be given):
                       --precisions (fp32, bf16 via autocast), on --device. Inputs: one window of
                       the test split when its infos exist (repeated to the batch), else synthetic
                       images and a 6-camera ring of the config's image size.
+    --model CONFIG --backends B ...
+                      full-window and streaming rows per backend side by side
+                      (tgrip.utils.benchmarking.bench_backends): each row in its own process,
+                      so its peak RSS is its own; exactly --warmup untimed passes (0 allowed).
     --metric CONFIG   post-processing (predict_instances) and BEVInstanceMetric time per window,
                       on random network outputs and random moving-box GT of the config's grid
                       and frames (--windows windows).
@@ -43,7 +48,8 @@ import json
 
 from mmengine.config import DictAction
 
-from tgrip.utils.benchmarking import (THREAD_SETTINGS, bench_contention, bench_data,
+from tgrip.utils.benchmarking import (THREAD_SETTINGS, bench_backends, bench_contention,
+                                      bench_data,
                                       bench_gather_backward, bench_metric, bench_model,
                                       bench_teacher, bench_train_step, format_table, machine)
 
@@ -86,6 +92,11 @@ def parse_args(argv=None):
     parser.add_argument('--fast-cpu', action='store_true',
                         help='--model: also time a copy with all CPU inference rewrites '
                         '(model.test_cfg winograd, fold_bn and fast_gelu = True), interleaved')
+    parser.add_argument('--backends', nargs='+', default=None,
+                        choices=['torch', 'onnxruntime', 'openvino'],
+                        help='--model: full-window and streaming latency and peak RSS per '
+                        'backend (exported ONNX graphs on ONNX Runtime / OpenVINO), one process '
+                        'per row, --warmup and --repeats as given; replaces the eager rows')
     parser.add_argument('--train-step', action='store_true',
                         help='--model: peak memory and time of one training step, with and '
                         'without activation checkpointing (with_cp)')
@@ -124,7 +135,10 @@ def main(argv=None):
     if args.teacher:
         rows += bench_teacher(args.teacher, args.workers, args.crops, args.batch_size,
                               args.repeats, args.cfg_options, args.device)
-    if args.model:
+    if args.model and args.backends:
+        rows += bench_backends(args.model, args.backends, args.warmup, args.repeats,
+                               args.cfg_options, threads=args.threads or 1)
+    elif args.model:
         rows += bench_model(args.model, args.batch_sizes, args.precisions, args.warmup,
                             args.repeats, args.cfg_options, args.device,
                             streaming=not args.no_streaming, compiled=args.compile,

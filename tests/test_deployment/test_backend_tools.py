@@ -61,3 +61,16 @@ def test_stream_tool_on_the_streaming_graphs(tmp_path, demo_dataroot):
     records = json.loads((out / 'latency.json').read_text())['records']
     assert len(records) == 4 and all(r['timings_ms']['image_features'] > 0 for r in records)
     assert len(list(out.glob('*.png'))) == 4
+
+
+def test_benchmark_backend_rows_each_in_its_own_process():
+    from tgrip.utils.benchmarking import bench_backends, format_table
+    rows = bench_backends(DEMO_CFG, ('torch', 'onnxruntime'), warmup=0, repeats=1,
+                          modes=('network', ))
+    assert [(r['backend'], r['mode']) for r in rows] == [('torch', 'network'),
+                                                         ('onnxruntime', 'network')]
+    for r in rows:
+        assert 'error' not in r, r
+        assert r['warmup'] == 0 and len(r['times_s']) == 1 and r['peak_rss_mib'] > 100
+    assert rows[1]['ratio'] > 0
+    assert 'onnxruntime: network (full window)' in format_table(rows)

@@ -1,7 +1,7 @@
 """Check that a config's model computes what the authors' model computes, stage by stage.
 
     python tools/model_converters/check_official_parity.py CONFIG --fixture FILE.npz \
-        [--salt N] [--phase X] [--threads N]
+        [--salt N] [--phase X] [--threads N] [--backend torch|onnxruntime|openvino]
 
 Builds the rule checkpoint (every tensor a function of its key and shape, ``--salt`` added to the
 seeds) in the authors' Lightning layout, converts it with the converter
@@ -10,6 +10,11 @@ it on the rule images (``--phase``) and the fixture's camera / ego geometry. Pri
 tensor ``max |ours - theirs| / std(theirs)`` and, as its last line, one flat JSON object
 ``{"<tensor>": value, ...}`` (null = not produced). Exit status 1 if any value exceeds 1e-4 or is
 missing. The fixture must come from the same salt and phase (its JSON summary says which).
+
+``--backend onnxruntime|openvino`` exports the loaded model (full window, no semantic head,
+the fixture's image size; tools/deployment/export_onnx.py) and checks the runtime's outputs
+against the fixture's network outputs ``output.bev.*`` (the graph has no intermediate stages
+and no semantic head, so the other tensors are not compared), same tolerance and last line.
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
@@ -29,6 +34,8 @@ from tgrip.testing.official_parity import (fixture_inputs, load_probe_fixture, p
                                            rule_images, rule_state_dict, run_probes)
 
 TOLERANCE = 1e-4
+# the fixture tensors an exported graph produces (network outputs without the semantic head)
+RUNTIME_TENSORS = ('output.bev.', )
 
 
 def parse_args(argv=None):
@@ -39,7 +46,30 @@ def parse_args(argv=None):
     parser.add_argument('--salt', type=int, default=0, help='seed offset of the rule weights')
     parser.add_argument('--phase', type=float, default=0.0, help='phase of the rule images')
     parser.add_argument('--threads', type=int, default=None, help='torch intra-op threads')
+    parser.add_argument('--backend', default='torch',
+                        choices=['torch', 'onnxruntime', 'openvino'],
+                        help='run the model in PyTorch or its exported graph on a runtime')
     return parser.parse_args(argv)
+
+
+def runtime_outputs(args, model, fixture, inputs) -> dict:
+    """The fixture's ``output.bev.*`` tensors from the exported graph of ``model`` on the
+    runtime ``args.backend``."""
+    from tgrip.apis import build_backend, build_export_model, export_onnx
+    from tgrip.utils import load_config
+    exportable = build_export_model(load_config(args.config), model)
+    img_shape = tuple(int(s) for s in fixture['meta']['img'])
+    with tempfile.TemporaryDirectory() as tmp:
+        start = time.perf_counter()
+        export_onnx(exportable, tmp, img_shape, split='full', inputs=inputs)
+        print(f'export {time.perf_counter() - start:.1f} s', file=sys.stderr)
+        backend = build_backend(args.backend, tmp, args.threads)
+        start = time.perf_counter()
+        outputs = backend(inputs)
+        print(f'{args.backend} forward {time.perf_counter() - start:.1f} s', file=sys.stderr)
+    names = dict(segmentation='binimg', offsets='offsets', centerness='centerness', flow='flow')
+    return {f'output.bev.{theirs}': outputs[ours] for ours, theirs in names.items()
+            if ours in outputs}
 
 
 def main(argv=None) -> int:
@@ -78,9 +108,14 @@ def main(argv=None) -> int:
     img_h, img_w = (int(s) for s in fixture['meta']['img'])
     num_frames, num_cams = fixture['inputs']['rots'].shape[1:3]
     images = rule_images(num_frames, num_cams, img_h, img_w, args.phase)
-    start = time.perf_counter()
-    ours = run_probes(model, fixture_inputs(fixture, images))
-    print(f'forward {time.perf_counter() - start:.1f} s', file=sys.stderr)
+    if args.backend != 'torch':
+        ours = runtime_outputs(args, model, fixture, fixture_inputs(fixture, images))
+        fixture['probes'] = {k: v for k, v in fixture['probes'].items()
+                             if k.startswith(RUNTIME_TENSORS)}
+    else:
+        start = time.perf_counter()
+        ours = run_probes(model, fixture_inputs(fixture, images))
+        print(f'forward {time.perf_counter() - start:.1f} s', file=sys.stderr)
     errors = probe_errors(ours, fixture)
     for name, err in errors.items():
         flag = 'MISSING' if err is None else ('ok' if err <= TOLERANCE else 'FAIL')

@@ -86,6 +86,19 @@ def format_table(rows) -> str:
                          f'({r["threads_idle"]} threads), median of {r["rounds"]} interleaved '
                          f'rounds of {r["steps"]} steps | idle {r["idle_s"]:.2f} s, beside one '
                          f'busy process {r["busy_s"]:.2f} s ({r["busy_over_idle"]:.2f}x) |')
+        elif r['section'] == 'backends' and 'error' in r:
+            lines.append(f'| backends | {r.get("config", "")} | {r["backend"]}, {r["mode"]} | '
+                         f'error: {r["error"]} |')
+        elif r['section'] == 'backends':
+            what = 'streaming (per frame, window full)' if r['mode'] == 'streaming' \
+                else 'network (full window)'
+            ratio = '' if r['backend'] == 'torch' or 'ratio' not in r else \
+                f', {r["ratio"]:.2f}x torch'
+            lines.append(f'| backends | {r.get("config", "")} | {r["backend"]}: {what}, batch 1, '
+                         f'fp32, imgs {r["img"][0]}x{r["img"][1]} ({r["inputs"]}), '
+                         f'{r["threads"]} thread(s), median of {r["repeats"]} after '
+                         f'{r["warmup"]} warm-up, own process | {1000 * r["median_s"]:.1f} ms'
+                         f'{ratio}, peak RSS {r["peak_rss_mib"]:.0f} MiB |')
         elif r['section'] == 'teacher':
             lines.append(f'| teacher | {r["config"]} | {r["mode"]}: {r["setting"]}, median of '
                          f'{r["repeats"]} | {r["crops_per_s"]:.1f} crops/s |')
