@@ -1,0 +1,107 @@
+"""What the dense camera plan of exported graphs costs against the sparse (data-dependent) one.
+
+    python tools/analysis_tools/sca_plan_cost.py [--ranges long short] [--img 448 800]
+        [--repeats 3] [--out FILE.json]
+
+Geometry: the real nuScenes rig (tgrip.datasets.synthetic.rig: log n015, 6 cameras) with the
+images resized by 0.5 and cut to --img from the top (the paper's 1600x900 -> 448x800), the ego
+at rest (the present frame). Per range: the queries each camera sees, the sparse plan's padded
+size K_max, the ratio of query rows dense / sparse (N Q against N K_max), and the time of one
+spatial cross-attention (paper sizes: C = 128, 4 heads, 8 anchors, one level of stride 8) with
+``plan_mode='sparse'`` (gather sampling, the eager default) and ``'dense'`` (with gather and with
+grid_sample sampling, the exported form), median of --repeats after one warm-up, 1 thread.
+"""
+import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
+import argparse
+import json
+import statistics
+import sys
+import time
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0], allow_abbrev=False)
+    parser.add_argument('--ranges', nargs='+', default=['long', 'short'])
+    parser.add_argument('--img', nargs=2, type=int, default=[448, 800])
+    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--out', default=None)
+    return parser.parse_args(argv)
+
+
+def rig_inputs(img_h, img_w):
+    import numpy as np
+    import torch
+    from pyquaternion import Quaternion
+
+    from tgrip.datasets.synthetic.rig import CAMERA_CHANNELS, RIG, camera_intrinsic
+    cam2img, cam2ego = [], []
+    for ch in CAMERA_CHANNELS:
+        k = camera_intrinsic(ch, 0.5)  # 800 x 450
+        k = k.copy()
+        k[1, 2] -= 450 - img_h  # cut from the top
+        mat = np.eye(4)
+        mat[:3, :3] = Quaternion(RIG[ch].rotation).rotation_matrix
+        mat[:3, 3] = RIG[ch].translation
+        cam2img.append(k)
+        cam2ego.append(mat)
+    t = lambda a: torch.as_tensor(np.stack(a), dtype=torch.float32)[None, None]  # noqa: E731
+    return t(cam2img), t(cam2ego)
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    import torch
+
+    from tgrip.models.bev_encoders import BEVFormerEncoder, SpatialCrossAttention
+    torch.set_num_threads(1)
+    img_h, img_w = args.img
+    cam2img, cam2ego = rig_inputs(img_h, img_w)
+    grids = dict(long=dict(xbound=(-50.0, 50.0, 0.5), ybound=(-50.0, 50.0, 0.5)),
+                 short=dict(xbound=(-15.0, 15.0, 0.15), ybound=(-15.0, 15.0, 0.15)))
+    rows = []
+    for name in args.ranges:
+        enc = BEVFormerEncoder(grids[name], num_layers=1)
+        ref, mask = enc.project_pillars(cam2img, cam2ego, torch.eye(4)[None, None], None,
+                                        (img_h, img_w))
+        ref, mask = ref[:, 0], mask[:, 0]  # (1, N, Q, Z, ...)
+        visible = mask.any(-1)[0].sum(-1)  # queries per camera
+        num_query = mask.shape[2]
+        k_max = int(visible.max())
+        row = dict(range=name, queries=num_query, visible_per_camera=visible.tolist(),
+                   k_max=k_max, dense_over_sparse_rows=num_query / k_max)
+        gen = torch.Generator().manual_seed(0)
+        feat_h, feat_w = img_h // 8, img_w // 8
+        value = torch.randn(1, 6, feat_h * feat_w, 128, generator=gen)
+        query = torch.randn(1, num_query, 128, generator=gen)
+        for label, plan, sampling in (('sparse_gather', 'sparse', 'gather'),
+                                      ('dense_gather', 'dense', 'gather'),
+                                      ('dense_grid_sample', 'dense', 'grid_sample')):
+            torch.manual_seed(1)
+            sca = SpatialCrossAttention(embed_dims=128, num_heads=4, num_z_anchors=8,
+                                        plan_mode=plan, sampling=sampling).eval()
+            times = []
+            with torch.no_grad():
+                for k in range(args.repeats + 1):
+                    start = time.perf_counter()
+                    out = sca(query, value, [(feat_h, feat_w)], ref, mask)
+                    if k:
+                        times.append(time.perf_counter() - start)
+            row[f'{label}_s'] = statistics.median(times)
+            row[f'{label}_times_s'] = times
+            if label == 'sparse_gather':
+                first = out
+            else:
+                row[f'{label}_max_diff_over_std'] = float((out - first).abs().max()
+                                                          / first.std())
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    summary = dict(command=' '.join(sys.argv), img=[img_h, img_w], threads=1,
+                   date=time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()), rows=rows)
+    if args.out:
+        with open(args.out, 'w') as f:
+            json.dump(summary, f, indent=1)
+    return summary
+
+
+if __name__ == '__main__':
+    main()
