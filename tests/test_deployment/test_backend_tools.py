@@ -4,7 +4,6 @@ import json
 import os.path as osp
 
 import pytest
-import torch
 
 from conftest import REPO_ROOT
 from tests.fixtures.tools import load_tool
@@ -14,31 +13,19 @@ pytest.importorskip('onnx', reason='the deploy extra (pip install -e .[deploy]) 
 pytest.importorskip('onnxruntime', reason='the deploy extra is not installed')
 pytest.importorskip('openvino', reason='the deploy extra is not installed')
 
-TINY = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
 DEMO_CFG = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
-LOADERS = ('train_dataloader', 'val_dataloader', 'test_dataloader')
 
 
-def test_test_tool_backend_gives_the_torch_metrics(tmp_path, demo_dataroot):
-    from mmengine.registry import init_default_scope
-
-    from tgrip.engine.hooks.checkpoint_guard_hook import checkpoint_identity
-    from tgrip.registry import MODELS
-    from tgrip.utils import load_config, register_all_modules
-    opts = [f'{loader}.dataset.data_root={demo_dataroot}' for loader in LOADERS]
-    register_all_modules(init_default_scope=False)
-    cfg = load_config(TINY, dict(o.split('=', 1) for o in opts))
-    init_default_scope('tgrip')
-    torch.manual_seed(0)
-    model = MODELS.build(cfg.model)
-    ckpt = tmp_path / 'w.pth'
-    torch.save(dict(meta=dict(tgrip=checkpoint_identity(model, cfg)),
-                    state_dict=model.state_dict()), str(ckpt))
+def test_test_tool_backend_gives_the_torch_metrics(tmp_path, demo_export):
+    """tools/test.py on the demo data: the exported graph of the checkpoint (--graph-dir: the
+    fixture's export of these weights) gives the torch backend's IoU / VPQ."""
     tool = load_tool('test')
     metrics = {}
     for backend in ('torch', 'onnxruntime'):
-        metrics[backend] = tool.main([TINY, str(ckpt), '--work-dir', str(tmp_path / backend),
-                                      '--backend', backend, '--cfg-options', *opts])
+        extra = [] if backend == 'torch' else ['--graph-dir', demo_export['dirs']['full']]
+        metrics[backend] = tool.main([DEMO_CFG, demo_export['ckpt'], '--work-dir',
+                                      str(tmp_path / backend), '--backend', backend, *extra,
+                                      '--cfg-options', *demo_export['options']])
     ref, got = metrics['torch'], metrics['onnxruntime']
     assert ref['bev/num_windows'] == got['bev/num_windows'] > 0
     for key in ('bev/iou', 'bev/vpq'):
@@ -46,18 +33,16 @@ def test_test_tool_backend_gives_the_torch_metrics(tmp_path, demo_dataroot):
     assert ref['bev/iou'] > 0  # the comparison is not between empty maps
 
 
-def test_stream_tool_on_the_streaming_graphs(tmp_path, demo_dataroot):
+def test_stream_tool_on_the_streaming_graphs(tmp_path, demo_dataroot, demo_export):
     import mmengine
     scene = mmengine.load(osp.join(demo_dataroot, 'tgrip_infos_val.pkl'))['data_list'][0][
         'scene_name']
     out = tmp_path / 'stream'
     summary = load_tool('stream').main([
-        DEMO_CFG, 'none', '--scene', scene, '--out-dir', str(out), '--max-frames', '4',
-        '--no-gif', '--backend', 'openvino', '--graph-dir', str(tmp_path / 'graphs'),
-        '--cfg-options', f'test_dataloader.dataset.data_root={demo_dataroot}/'])
+        DEMO_CFG, demo_export['ckpt'], '--scene', scene, '--out-dir', str(out),
+        '--max-frames', '4', '--no-gif', '--backend', 'openvino', '--graph-dir',
+        demo_export['dirs']['streaming'], '--cfg-options', *demo_export['options']])
     assert summary['backend'] == 'openvino'
-    assert sorted(p.name for p in (tmp_path / 'graphs').iterdir()) == [
-        'bev.onnx', 'graphs.json', 'image_encoder.onnx']
     records = json.loads((out / 'latency.json').read_text())['records']
     assert len(records) == 4 and all(r['timings_ms']['image_features'] > 0 for r in records)
     assert len(list(out.glob('*.png'))) == 4

@@ -6,7 +6,6 @@ import os.path as osp
 
 import pytest
 import torch
-from mmengine.config import Config
 
 from conftest import REPO_ROOT
 from tests.fixtures.tools import load_tool
@@ -21,7 +20,6 @@ from tgrip.apis import (BackendError, ExportError, StreamingPredictor,  # noqa: 
                         export_from_config, export_model_cfg, graph_domains, init_model,
                         scene_frame_infos)
 from tgrip.apis.onnx_export import example_inputs  # noqa: E402
-from tgrip.utils import resolve_config_refs  # noqa: E402
 
 DEMO_CFG = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
 BACKENDS = ('onnxruntime', 'openvino')
@@ -33,22 +31,9 @@ def rel_err(ours, ref):
     return {k: float((ours[k] - ref[k]).abs().max() / ref[k].std()) for k in ref}
 
 
-@pytest.fixture(scope='module')
-def demo(demo_dataroot, tmp_path_factory):
-    """The seeded demo model, a test window, its eager outputs and both exports."""
-    cfg = resolve_config_refs(Config.fromfile(DEMO_CFG))
-    for split in ('train', 'val', 'test'):
-        cfg[f'{split}_dataloader'].dataset.data_root = demo_dataroot + '/'
-    torch.manual_seed(0)
-    model = init_model(cfg, None, 'cpu')
-    inputs = example_inputs(model, (112, 200))
-    with torch.no_grad():
-        ref = model._forward(inputs)
-    dirs = {}
-    for split in ('full', 'streaming'):
-        dirs[split] = str(tmp_path_factory.mktemp(f'onnx_{split}'))
-        export_from_config(cfg, model, dirs[split], split=split)
-    return dict(cfg=cfg, model=model, inputs=inputs, ref=ref, dirs=dirs)
+@pytest.fixture
+def demo(demo_export):
+    return demo_export
 
 
 def test_export_forms_equal_the_default_model(demo):
@@ -190,13 +175,13 @@ def test_backend_errors(tmp_path):
 
 
 def test_export_tool_cli(demo, tmp_path, capsys):
+    """The tool's own export is the fixture's streaming split (tests/test_deployment/
+    conftest.py); here its output files and its error for a missing checkpoint."""
+    assert sorted(os.listdir(demo['dirs']['streaming'])) == [
+        'bev.onnx', 'graphs.json', 'image_encoder.onnx']
     main = load_tool('deployment/export_onnx').main
     out = tmp_path / 'graphs'
     assert main([DEMO_CFG, str(tmp_path / 'nope.pth'), '--out', str(out)]) == 1
     assert 'checkpoint file' in capsys.readouterr().err and not out.exists()
-    ckpt = tmp_path / 'w.pth'
-    torch.save(dict(state_dict=demo['model'].state_dict()), ckpt)
-    assert main([DEMO_CFG, str(ckpt), '--out', str(out), '--split', 'streaming']) == 0
-    assert sorted(os.listdir(out)) == ['bev.onnx', 'graphs.json', 'image_encoder.onnx']
-    stream = build_backend('onnxruntime', str(out), 1)(demo['inputs'])
-    assert max(rel_err(stream, demo['ref']).values()) <= TOL
+    assert main(['no/such/config.py', 'none', '--out', str(out)]) == 1
+    assert 'config file' in capsys.readouterr().err and not out.exists()
