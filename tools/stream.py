@@ -14,6 +14,8 @@ image features of the past frames, and writes to ``DIR`` (default
   frames whose window is full.
 
 ``CKPT`` is a weights-only file (``tools/export.py``) or ``none`` (random initialisation).
+``--backend onnxruntime|openvino`` runs the network on the exported streaming graphs of these
+weights (image encoder per frame, BEV graph per window; docs/deployment.md).
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse

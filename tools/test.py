@@ -2,6 +2,8 @@
 
 Same argument set as mmdet3d's ``tools/test.py``. ``--show-dir`` asks the visualisation hook
 (``default_hooks.visualization``) to write pictures of the predictions under the work dir.
+``--backend onnxruntime|openvino`` runs the network on the exported ONNX graph of the checkpoint
+(docs/deployment.md); the pipeline, post-processing and metrics stay the same.
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
