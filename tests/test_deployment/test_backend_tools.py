@@ -59,3 +59,12 @@ def test_benchmark_backend_rows_each_in_its_own_process():
         assert r['warmup'] == 0 and len(r['times_s']) == 1 and r['peak_rss_mib'] > 100
     assert rows[1]['ratio'] > 0
     assert 'onnxruntime: network (full window)' in format_table(rows)
+
+
+def test_benchmark_streaming_row_runs_the_streaming_predictor(demo_dataroot):
+    from tgrip.utils.benchmarking import bench_backends
+    rows = bench_backends(DEMO_CFG, ('torch', ), warmup=0, repeats=2, modes=('streaming', ),
+                          cfg_options={'test_dataloader.dataset.data_root':
+                                       demo_dataroot + '/'})
+    assert 'error' not in rows[0], rows[0]
+    assert rows[0]['inputs'].startswith('StreamingPredictor on') and len(rows[0]['times_s']) == 2

@@ -30,6 +30,19 @@ def _preprocessed(cfg, model):
     return model.data_preprocessor(batch, False)['inputs'], source
 
 
+def _scene_frames(cfg, passes: int):
+    """The test split's first scene (its frames in time order) when its infos exist and it has
+    enough frames for a full window plus ``passes`` steps; else None."""
+    from tgrip.apis import scene_frame_infos
+    try:
+        frames = scene_frame_infos(cfg, None, split='test')
+    except (KeyError, FileNotFoundError):
+        return None
+    scene = [f for f in frames if f.get('scene_name') == frames[0].get('scene_name')]
+    num_frames = len(tuple(cfg.test_dataloader.dataset.get('input_frames', (-2, -1, 0))))
+    return scene if len(scene) >= num_frames - 1 + passes else None
+
+
 def _row(config, cfg_options, backend, mode, ckpt, graph_dirs, warmup, repeats, threads):
     """One row, run in a fresh process: build, load, time ``warmup`` + ``repeats`` passes."""
     import torch
@@ -60,9 +73,21 @@ def _row(config, cfg_options, backend, mode, ckpt, graph_dirs, warmup, repeats, 
 
         def network():
             return runtime(inputs)
+    frames = _scene_frames(cfg, warmup + repeats) if mode == 'streaming' else None
     with torch.no_grad():
         if mode == 'network':
             step = network
+        elif frames is not None:  # StreamingPredictor on the test scene's real frames
+            from tgrip.apis import StreamingPredictor
+            predictor = StreamingPredictor(model, backend=None if backend == 'torch'
+                                           else runtime)
+            source = f'StreamingPredictor on {len(frames)} frames of the test split'
+            for info in frames[:predictor.num_frames - 1]:  # fill the window (untimed)
+                predictor(info)
+            stream = iter(frames[predictor.num_frames - 1:])
+
+            def step():
+                return predictor(next(stream))
         else:  # steady state: the past frames' features cached, the present frame encoded
             cached = features(imgs[:, :-1])
 
