@@ -81,7 +81,8 @@ def main(argv=None):
     import openvino
     summary = dict(command=' '.join(sys.argv), threads=args.threads, seed=args.seed,
                    torch=torch.__version__, onnxruntime=onnxruntime.__version__,
-                   openvino=openvino.__version__, machine=platform.processor() or platform.machine(),
+                   openvino=openvino.__version__,
+                   machine=platform.processor() or platform.machine(),
                    date=time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime()), rows=rows)
     if args.out:
         with open(args.out, 'w') as f:

@@ -1,7 +1,8 @@
 """The measurements behind ``tools/benchmark.py``, one module per kind: the data pipeline, the
 semantic teacher, the network, the network per runtime backend (exported graphs), the
-post-processing + metric, and training beside a busy process (thread settings). Each ``bench_*`` returns rows
-(dicts) that :func:`format_table` prints; :func:`machine` names where they were taken."""
+post-processing + metric, and training beside a busy process (thread settings). Each
+``bench_*`` returns rows (dicts) that :func:`format_table` prints; :func:`machine` names where
+they were taken."""
 from .backends import BENCH_BACKENDS, bench_backends
 from .contention import THREAD_SETTINGS, bench_contention
 from .data import bench_data
