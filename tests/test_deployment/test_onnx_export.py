@@ -17,7 +17,7 @@ pytest.importorskip('openvino', reason='the deploy extra is not installed')
 
 from tgrip.apis import (BackendError, ExportError, StreamingPredictor,  # noqa: E402
                         attach_runtime_backend, build_backend, build_export_model,
-                        export_from_config, export_model_cfg, graph_domains, init_model,
+                        export_from_config, export_model_cfg, graph_domains,
                         scene_frame_infos)
 from tgrip.apis.onnx_export import example_inputs  # noqa: E402
 

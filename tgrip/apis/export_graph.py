@@ -1,7 +1,6 @@
 """The exported parts of a TGRIP inference network as modules with tensor-only signatures."""
 from typing import List, Sequence, Tuple
 
-import torch
 from torch import Tensor, nn
 
 __all__ = ['ExportGraph', 'GRAPH_PARTS', 'POSE_INPUTS']

@@ -7,10 +7,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
-__all__ = ['RuntimeBackend', 'BackendError']
+from ..export_graph import POSE_INPUTS
+from ..onnx_export import MANIFEST
 
-MANIFEST = 'graphs.json'
-POSE_INPUTS = ('cam2img', 'cam2ego', 'ego2present', 'ego_prev2cur', 'bev_aug')
+__all__ = ['RuntimeBackend', 'BackendError']
 
 
 class BackendError(RuntimeError):
