@@ -36,7 +36,7 @@ PAGES = ['README.md'] + sorted(osp.relpath(p, REPO_ROOT)
 MARKERS = ('# needs nuScenes', '# needs a GPU', "# needs the authors' checkpoints")
 SHELL = ('bash', 'sh', 'shell', 'console')
 # pages other changes add; a link to one may dangle until it lands, then it is checked as any
-PAGES_WRITTEN_ELSEWHERE = ('docs/deployment.md',)
+PAGES_WRITTEN_ELSEWHERE = ()
 
 # command (regular expression, from its start) -> the test that runs it: (file, function)
 RUN_BY_TESTS = {
@@ -47,6 +47,13 @@ RUN_BY_TESTS = {
     r'python tools/benchmark\.py --model configs/demo/\S+ --gather-backward': (
         'tests/test_tools/test_benchmark_model.py',
         'test_gather_backward_rows_interleave_the_backwards'),
+    r'python tools/deployment/export_onnx\.py ': (
+        'tests/test_deployment/test_onnx_export.py', 'test_export_tool_cli'),
+    r'python tools/test\.py \S+ \S+ --backend ': (
+        'tests/test_deployment/test_backend_tools.py',
+        'test_test_tool_backend_gives_the_torch_metrics'),
+    r'python tools/stream\.py \S+ \S+ --scene \S+ --backend ': (
+        'tests/test_deployment/test_backend_tools.py', 'test_stream_tool_on_the_streaming_graphs'),
     r'python tools/model_converters/check_official_parity\.py ': (
         'tests/test_models/test_official_parity.py',
         'test_stage_parity_with_the_authors_forward_long_and_short'),
@@ -120,7 +127,8 @@ def demo_commands():
 def makefile():
     """(targets, recipe commands with ``$(PY)`` as ``python`` and quiet flags dropped)."""
     targets, recipes = set(), []
-    for line in read('Makefile').split('\n'):
+    # a recipe line ending in a backslash continues on the next line
+    for line in read('Makefile').replace('\\\n', ' ').split('\n'):
         match = re.match(r'^([\w.-]+):', line)
         if match:
             targets.add(match.group(1))
