@@ -6,28 +6,20 @@ when its library is loaded.
    barrier after each parallel region. By default a thread that reaches the barrier first spins
    for a while before it sleeps; when another job keeps a core busy, the spinning threads take
    CPU time from the one our barrier waits for, and each of the thousands of small regions of a
-   training step pays for it. ``OMP_WAIT_POLICY=PASSIVE`` makes waiting threads sleep at once.
-   Measured with ``tools/benchmark.py --contention`` (2-core Intel Xeon 2.0 GHz, numbers in the
-   README): beside one other busy job, a demo-size training step with 2 threads took 4.7x its
-   idle time with the default policy and 1.3-1.4x with PASSIVE. Alone, PASSIVE with glibc's
-   malloc defaults cost 7-23 % (two runs); with the raised malloc thresholds of item 2 the idle
-   step is as fast as torch's default (2.77 vs 2.77-2.80 s). A shorter libgomp spin
-   (GOMP_SPINCOUNT=10000 or 1000) was slower than PASSIVE idle and busy.
-   A value set in the environment is kept.
+   training step pays for it. ``OMP_WAIT_POLICY=PASSIVE`` makes waiting threads sleep at once
+   (``tools/benchmark.py --contention`` measures a training step beside a busy job with either
+   policy). A value set in the environment is kept.
 
 2. malloc thresholds (glibc only). glibc serves a block above its mmap threshold (dynamic, at
    most 32 MB by default) with a fresh ``mmap`` and returns it to the system when it is freed, so
    every large activation of every step is page-faulted in anew, and the top of the heap is
    trimmed back likewise. ``mallopt(M_MMAP_THRESHOLD, 1 GiB)`` keeps blocks below 1 GiB in the
    heap, and ``mallopt(M_TRIM_THRESHOLD, -1)`` (mallopt(3): -1 disables trimming) keeps freed
-   heap memory for reuse: README, "malloc thresholds", has the measurement. A trim threshold of
-   1 GiB (the earlier setting) was not enough for the paper model: the backbone's 825 MB
-   activations of 18 images, freed side by side, left more than 1 GiB free at the top of the
-   heap, which was trimmed and faulted in again at every forward (2-core AMD EPYC, 1 thread:
-   1.5-2.1 M minor faults and 9-11 s of system time in a 29-31 s backbone + neck of one window;
-   with trimming off 0 faults and 18.9-19.9 s). The cost: the process keeps its peak heap until
-   it exits. Left alone when the environment sets ``MALLOC_MMAP_THRESHOLD_`` /
-   ``MALLOC_TRIM_THRESHOLD_`` (glibc has applied those) or ``TGRIP_MALLOC_TUNING=0``.
+   heap memory for reuse: the paper model's backbone frees more than 1 GiB of activations side
+   by side, which a finite trim threshold would hand back and fault in again at every forward.
+   The cost: the process keeps its peak heap until it exits. Left alone when the environment
+   sets ``MALLOC_MMAP_THRESHOLD_`` / ``MALLOC_TRIM_THRESHOLD_`` (glibc has applied those) or
+   ``TGRIP_MALLOC_TUNING=0``.
 """
 import ctypes
 import ctypes.util

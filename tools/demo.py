@@ -8,8 +8,7 @@ prints (copy it to run that step alone):
     the held-out scene -> pictures of the stage-2 checkpoint -> text queries of its BEV map
 
 then prints both result tables and the time of every step. One process instead of one per step
-saves the start-up of each tool (importing torch, timm, mmengine and transformers: about 5 s per
-process on a 2-core AMD EPYC, ten steps). Re-runs keep the data, the infos and the cache and
+saves the start-up of each tool (importing torch, timm, mmengine and transformers). Re-runs keep the data, the infos and the cache and
 train with ``--resume``: a finished stage is not trained again, an interrupted one continues.
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)

@@ -9,10 +9,9 @@ that see the query (clamped >= 1), then output projection, dropout and residual.
 
 The re-batching (:meth:`SpatialCrossAttention.camera_plan`) depends only on the frame's anchor
 projections, so the encoder computes it once per frame for all its layers. Queries are picked
-and added back as rows of the flattened (B*Q, C) map (``index_select`` / ``index_add_``):
-in the paper configuration (6 cameras, 40 000 queries, C = 128, 1 thread) 2.5 and 3.7 ms
-against 21 and 22 ms for the same ``gather`` / ``scatter_add_`` along dim 2 / 1 of an expanded
-view, with bit-identical results (scratch micro-timing, 2-core AMD EPYC).
+and added back as rows of the flattened (B*Q, C) map (``index_select`` / ``index_add_``: the
+same values as a ``gather`` / ``scatter_add_`` of an expanded view, read and written as whole
+rows).
 
 ``plan_mode='dense'`` is the exportable form (``tools/deployment/export_onnx.py``): the number
 of queries a camera sees depends on the calibration and ego poses, which an exported graph takes
@@ -166,8 +165,7 @@ class SpatialCrossAttention(nn.Module):
             point_mask=plan['mask'].reshape(bs * num_cams, max_len, num_z))
         # Only filled slots are added back (empty ones hold the output of a query without
         # valid anchors); index_add_ adds in index order, i.e. camera by camera for each query.
-        # Selecting the filled rows took 2.5 ms here, zeroing the empty ones by a (B, N, K, 1)
-        # broadcast multiply 18.5 ms (paper configuration, same measurement as above).
+        # Selecting the filled rows reads far less than zeroing the empty ones by a broadcast.
         filled = out.reshape(bs * num_cams * max_len, ch).index_select(0, plan['filled'])
         summed = out.new_zeros(bs * num_query, ch).index_add_(
             0, plan['filled_rows'], filled).view(bs, num_query, ch)

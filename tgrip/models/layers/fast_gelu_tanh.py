@@ -4,11 +4,9 @@
 function, computed with a sigmoid (an exponential) instead of a tanh, in four passes
 (``addcmul`` for ``C1 + C3 x^2``, then ``* x``, ``sigmoid``, ``* x``). On CPU the passes run
 over slices of 2^18 elements, so a slice and its output stay in cache between them and the
-tensor is read from memory once. On a 2-core AMD EPYC (AVX2), 1 thread, (6, 512, 112, 200)
-and (6, 2048, 56, 100) float32 tensors took 0.10-0.12 s against 0.16-0.18 s for the same
-formula in six whole-tensor passes and 0.23 s (second shape) for ``F.gelu(approximate='tanh')``
-(scratch micro-timing, medians of 5); max error against a float64 GELU 5e-7, as the ATen
-kernel's 4e-7. EfficientViT's activation is this GELU.
+tensor is read from memory once. Max error against a float64 GELU 5e-7 (the ATen kernel's:
+4e-7; tested). EfficientViT's activation is this GELU. Speed: ``tools/benchmark.py --fast-cpu``
+(docs/benchmarks.md).
 """
 import math
 

@@ -116,9 +116,6 @@ def ms_deform_attn_fast(value: torch.Tensor, spatial_shapes: SpatialShapes,
     - The grid is point-major (B·M, P, Q, 2), so the samples of point p form one contiguous
       (D, Q) slice and the attention-weighted sum over the points is P fused multiply-adds
       (``addcmul_``) instead of a (D, Q, P) product and a reduction.
-
-    Measured on a 2-core AMD EPYC, 1 thread, (B·M, D, H, W, Q, P) = (8, 32, 100, 100, 10000, 8):
-    407 ms against 779 ms for the reference (median of 3, interleaved).
     """
     shapes = _shape_list(spatial_shapes)
     bs, num_value, num_heads, head_dims = value.shape
@@ -305,10 +302,6 @@ def ms_deform_attn_gather(value: torch.Tensor, spatial_shapes: SpatialShapes,
     Non-finite locations (NaN) are clamped like far-outside ones and read zeros.
     :class:`MSDeformAttn` calls :func:`gather_pixels` with pixel coordinates computed directly
     from its offsets (no normalised locations in between).
-
-    Measured on a 2-core Intel Xeon 2.0 GHz, 1 thread: (B, Q, M, D, L, P) = (1, 10000, 4, 32, 2
-    levels of 100 x 100, 8) 0.14 s against 0.55 s for :func:`ms_deform_attn_fast`, and (6, 4000,
-    4, 32, 1 level of 28 x 50, 8) 0.11 s against 0.60 s.
     """
     shapes = _shape_list(spatial_shapes)
     _check_shapes(shapes, value.shape[1], sampling_locations.shape[3])
@@ -429,10 +422,8 @@ class MSDeformAttn(nn.Module):
         self.num_points = num_points
         self.query_dims = query_dims or embed_dims
         self.im2col_step = im2col_step
-        # sampling points per chunk of the inference gather (:meth:`gather`; None: one pass).
-        # 2^18 = 4096 queries of the paper's temporal self-attention (64 points each): 0.32 vs
-        # 0.40 s per call under torch.profiler (2-core AMD EPYC, 1 thread; 40 000 queries,
-        # two 200 x 200 levels), the gather itself 118 vs 161 ms
+        # sampling points per chunk of the inference gather (:meth:`gather`; None: one pass):
+        # 2^18 = 4096 queries of the paper's temporal self-attention (64 points each)
         self.gather_chunk_points = 1 << 18
         self.sampling_offsets = nn.Linear(self.query_dims,
                                           num_heads * num_levels * num_points * 2)

@@ -50,10 +50,7 @@ class MSDeformAttn3D(MSDeformAttn):
         super().__init__(embed_dims=embed_dims, num_heads=num_heads, num_levels=num_levels,
                          num_points=num_z_anchors * points_per_anchor, value_proj=value_proj,
                          output_proj=output_proj, im2col_step=im2col_step, sampling=sampling)
-        # one pass: chunks of the spatial cross-attention's queries (6 cameras x 12 000 queries
-        # x 32 points) were slower in the paper configuration (0.20-0.66 s against 0.19-0.23 s
-        # per call in one pass; scratch timings, 2-core AMD EPYC, 1 thread, chunks of 2^13 to
-        # 2^18 points, over all cameras at once or one camera at a time)
+        # one pass: chunking the spatial cross-attention's queries did not pay on the CPU
         self.gather_chunk_points = None
 
     def _offset_bias(self) -> torch.Tensor:

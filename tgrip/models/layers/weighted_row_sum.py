@@ -1,17 +1,16 @@
 """``out[n] = sum_t weights[n, t] * table[index[n, t]]`` with a faster backward than the built-in.
 
 The forward is ``F.embedding_bag(mode='sum', per_sample_weights=...)`` (one fused gather). Its
-built-in CPU backward for the table (``aten::sort`` + ``_embedding_bag_dense_backward``) took
-37 % of the self time in one torch.profiler run of a demo training step on a 2-core Intel Xeon
-(``tools/benchmark.py --gather-backward`` times both). Here, on the CPU in float32 / float64:
+built-in CPU backward for the table (``aten::sort`` + ``_embedding_bag_dense_backward``) is a
+large part of a demo training step (``tools/benchmark.py --gather-backward`` times the
+backwards against each other). Here, on the CPU in float32 / float64:
 
 * the table gradient sorts the flat indices once and sums the weighted output gradients of each
   row's readers with a second ``F.embedding_bag`` (one bag per table row), which runs in
-  parallel; a single-threaded ``index_add_`` of the (bags x taps, D) products was about 1.7x
-  slower at the demo's sizes (6400 x 32 and 8664 x 16 taps of 32 channels, 2-core AMD EPYC);
+  parallel, where an ``index_add_`` of the (bags x taps, D) products runs on one thread;
 * the weight gradient ``<table[index[n, t]], grad_out[n]>`` is a sampled dense-dense product,
   ``torch.sparse.sampled_addmm`` on the CSR pattern that ``index`` already is (row n holds the
-  columns ``index[n]``): about 5x faster there than gathering the rows for a batched dot product.
+  columns ``index[n]``), instead of gathering the rows for a batched dot product.
 
 Other devices and dtypes (``sampled_addmm`` takes no bfloat16 / float16 on the CPU) keep the
 chunked ``index_add_`` / gather + ``bmm`` formulation, in chunks of bags so that the
@@ -97,8 +96,7 @@ def _grads_chunked(table, index, weights, grad_out, need_table, need_weights):
     for start in range(0, bags, step):
         stop = min(bags, start + step)
         g = grad_out[start:stop]  # (c, D)
-        # int64: index_add_ with int32 indices took 3.5x as long (one micro-timing on the
-        # Xeon, torch 2.14)
+        # int64 indices: index_add_ is slower with int32 ones on the CPU
         rows = index[start:stop].reshape(-1).long()  # (c taps,)
         if need_table:
             src = weights[start:stop, :, None] * g[:, None, :]  # (c, taps, D)
