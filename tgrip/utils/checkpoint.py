@@ -105,7 +105,12 @@ def safe_torch_load(path: str, map_location=None,
     path = osp.expanduser(str(path))
     if not osp.isfile(path):
         raise FileNotFoundError(f'checkpoint file "{path}" does not exist')
-    allowed = allowed_globals() + list(extra_allowed)
+    extra = [e if isinstance(e, tuple) else (e, f'{e.__module__}.{e.__qualname__}')
+             for e in extra_allowed]
+    # an extra entry replaces the allowlist's entry of the same name (the authors' reader stands
+    # numpy in as inert: a real numpy constructor fed a stand-in argument would crash in C)
+    replaced = {name for _, name in extra}
+    allowed = [(obj, name) for obj, name in allowed_globals() if name not in replaced] + extra
     try:
         with torch.serialization.safe_globals(allowed):
             obj = torch.load(path, map_location=map_location, weights_only=True)
