@@ -40,8 +40,12 @@ QUERY_INDEX ?= 0
 demo: $(STAMP)
 	$(PY) tools/demo.py --data-root $(DEMO) --query-index $(QUERY_INDEX)
 
+# The exported-graph tests (ONNX export, ONNX Runtime, OpenVINO in the test process) run in a
+# pytest process of their own: run in one process with the rest, a later test crashed in
+# Python's allocator (docs/deployment.md, "Known gaps").
 test: $(STAMP)
-	$(PY) -m pytest tests -q
+	$(PY) -m pytest tests -q --ignore=tests/test_deployment
+	$(PY) -m pytest tests/test_deployment -q
 
 clean-demo:
 	rm -rf $(DEMO) work_dirs/demo*
