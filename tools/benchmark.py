@@ -93,10 +93,12 @@ def parse_args(argv=None):
                         help='--model: also time a copy with all CPU inference rewrites '
                         '(model.test_cfg winograd, fold_bn and fast_gelu = True), interleaved')
     parser.add_argument('--backends', nargs='+', default=None,
-                        choices=['torch', 'onnxruntime', 'openvino'],
+                        choices=['torch', 'torch-rewrites', 'onnxruntime', 'openvino'],
                         help='--model: full-window and streaming latency and peak RSS per '
-                        'backend (exported ONNX graphs on ONNX Runtime / OpenVINO), one process '
-                        'per row, --warmup and --repeats as given; replaces the eager rows')
+                        'backend (exported ONNX graphs on ONNX Runtime / OpenVINO; '
+                        'torch-rewrites: eager with the test_cfg CPU rewrites winograd, fold_bn, '
+                        'fast_gelu), one process per row, --warmup and --repeats as given; '
+                        'replaces the eager rows')
     parser.add_argument('--train-step', action='store_true',
                         help='--model: peak memory and time of one training step, with and '
                         'without activation checkpointing (with_cp)')

@@ -62,7 +62,10 @@ def test_rigid_projection_equals_solve(aug_order):
 
 
 @pytest.mark.parametrize('mask_invalid', [True, False])
-def test_dense_camera_plan_equals_the_sparse_plan(mask_invalid):
+def test_static_camera_plans_equal_the_sparse_plan(mask_invalid):
+    """The packed and the dense plan (static shapes) give the sparse plan's output in float64,
+    with the gather and with the grid_sample sampling (the packed grid_sample reads the cameras
+    from one stacked map)."""
     cam2img, cam2ego, ego2present = ring(frames=1)
     enc = BEVFormerEncoder(GRID, embed_dims=8, num_layers=1, ffn_dims=8)
     ref, mask = enc.project_pillars(cam2img, cam2ego, ego2present, None, (16, 32))
@@ -71,7 +74,7 @@ def test_dense_camera_plan_equals_the_sparse_plan(mask_invalid):
     query = torch.randn(1, ref.shape[2], 8, generator=gen, dtype=torch.float64)
     value = torch.randn(1, 6, 4 * 8, 8, generator=gen, dtype=torch.float64)
     outs = {}
-    for plan in ('sparse', 'dense'):
+    for plan in ('sparse', 'packed', 'dense'):
         for sampling in ('gather', 'grid_sample'):
             torch.manual_seed(1)
             sca = SpatialCrossAttention(embed_dims=8, num_heads=2, num_z_anchors=8,
@@ -85,8 +88,33 @@ def test_dense_camera_plan_equals_the_sparse_plan(mask_invalid):
     for key, out in outs.items():
         torch.testing.assert_close(out, outs['sparse', 'gather'], atol=1e-10, rtol=0,
                                    msg=str(key))
+    assert len(outs) == 6
     with pytest.raises(ValueError, match='plan_mode'):
         SpatialCrossAttention(embed_dims=8, num_heads=2, plan_mode='padded')
+    with pytest.raises(ValueError, match='packed_pairs'):
+        SpatialCrossAttention(embed_dims=8, num_heads=2, packed_pairs=0)
+
+
+def test_packed_plan_keeps_every_visible_pair_in_order_and_refuses_an_overflow():
+    cam2img, cam2ego, ego2present = ring(frames=1)
+    enc = BEVFormerEncoder(GRID, embed_dims=8, num_layers=1, ffn_dims=8)
+    ref, mask = enc.project_pillars(cam2img, cam2ego, ego2present, None, (16, 32))
+    ref, mask = ref[:, 0], mask[:, 0]
+    visible = mask.any(-1)[0]  # (N, Q)
+    pairs = int(visible.sum())
+    assert int(SpatialCrossAttention.pair_counts(mask)) == pairs
+    plan = SpatialCrossAttention.packed_plan(ref, mask, pairs + 7)
+    assert int(plan['ok'].sum()) == pairs and not plan['ok'][0, pairs:].any()
+    cam, qry = visible.nonzero(as_tuple=True)  # (camera, query) order
+    assert torch.equal(plan['camera_index'][0, :pairs], cam)
+    assert torch.equal(plan['query_index'][0, :pairs], qry)
+    torch.testing.assert_close(plan['ref'][0, :pairs], ref[0, cam, qry], rtol=0, atol=0)
+    assert not plan['mask'][0, pairs:].any()
+    num_query = mask.shape[2]
+    sca = SpatialCrossAttention(embed_dims=8, num_heads=2, num_z_anchors=8,
+                                plan_mode='packed', packed_pairs=(pairs - 1.5) / num_query)
+    with pytest.raises(RuntimeError, match='raise packed_pairs'):
+        sca.plan(ref, mask)
 
 
 def test_grid_sample_sampling_equals_the_gather():

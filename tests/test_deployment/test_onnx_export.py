@@ -1,8 +1,10 @@
 """ONNX export of the demo model: the exportable forms equal the default model, the graphs hold
 only default-domain ops, ONNX Runtime and OpenVINO equal PyTorch eager (full and streaming
 splits), the streaming graphs equal the full graph, and failures leave no graph behind."""
+import json
 import os
 import os.path as osp
+import shutil
 
 import pytest
 import torch
@@ -37,11 +39,11 @@ def demo(demo_export):
 
 
 def test_export_forms_equal_the_default_model(demo):
-    """Dense camera plan, rigid inverses and grid_sample sampling: the same network."""
+    """Packed camera plan, rigid inverses and grid_sample sampling: the same network."""
     model = build_export_model(demo['cfg'], demo['model'])
     enc = model.bev_encoder
     assert enc.pose_inverse == 'rigid' and model.semantic_head is None
-    assert all(layer.cross_attn.plan_mode == 'dense' and layer.ffn_chunk is None
+    assert all(layer.cross_attn.plan_mode == 'packed' and layer.ffn_chunk is None
                and layer.cross_attn.deformable_attention.sampling_mode == 'grid_sample'
                and layer.self_attn.attn.sampling_mode == 'grid_sample' for layer in enc.layers)
     assert demo['model'].bev_encoder.layers[0].cross_attn.plan_mode == 'sparse'
@@ -70,7 +72,8 @@ def test_graphs_hold_only_default_domain_ops(demo):
             ops = {n.op_type for n in proto.graph.node}
             assert not ops & {'Inverse', 'NonZero', 'Loop', 'If'}, ops
             if name != 'image_encoder.onnx':
-                assert 'GridSample' in ops  # the deformable attention is in the graph
+                # the deformable attention and the packed camera plan are in the graph
+                assert {'GridSample', 'TopK', 'ScatterElements'} <= ops, ops
     for name in os.listdir(demo['dirs']['full']):  # no temporary file left
         assert not name.endswith('.tmp'), name
 
@@ -93,6 +96,30 @@ def test_streaming_graphs_equal_the_full_graph(demo, backend):
     stream = build_backend(backend, demo['dirs']['streaming'], 1)(demo['inputs'])
     errors = rel_err(stream, full)
     assert max(errors.values()) <= TOL, errors
+
+
+def test_packed_plan_pair_count_is_checked_by_the_backends(demo, tmp_path):
+    """The BEV graphs output each frame's visible (camera, query) pairs (the eager count); a
+    backend refuses a window with more pairs than the manifest's slots."""
+    manifest = json.load(open(osp.join(demo['dirs']['full'], 'graphs.json')))
+    enc = demo['model'].bev_encoder
+    inputs = demo['inputs']
+    pairs = enc.camera_pairs(inputs['cam2img'], inputs['cam2ego'], inputs['ego2present'], None,
+                             (112, 200))
+    num_query = enc.bev_h * enc.bev_w
+    assert manifest['camera_pairs'] == dict(output='camera_pairs', slots=2 * num_query)
+    assert manifest['graphs']['full']['outputs'][-1] == 'camera_pairs'
+    assert num_query <= int(pairs.min()) and int(pairs.max()) < manifest['camera_pairs']['slots']
+    runtime = build_backend('onnxruntime', demo['dirs']['full'], 1)
+    feeds = {k: inputs[k] for k in ('imgs', 'cam2img', 'cam2ego', 'ego2present', 'ego_prev2cur',
+                                    'bev_aug')}
+    assert torch.equal(runtime.run_graph('full', feeds)[-1], pairs)
+    tight = tmp_path / 'tight'
+    shutil.copytree(demo['dirs']['full'], tight)
+    manifest['camera_pairs']['slots'] = int(pairs.max()) - 1
+    json.dump(manifest, open(tight / 'graphs.json', 'w'))
+    with pytest.raises(BackendError, match='export again with a larger'):
+        build_backend('openvino', str(tight), 1)(inputs)
 
 
 def test_batch_of_two_runs_window_by_window(demo):
@@ -185,3 +212,18 @@ def test_export_tool_cli(demo, tmp_path, capsys):
     assert 'checkpoint file' in capsys.readouterr().err and not out.exists()
     assert main(['no/such/config.py', 'none', '--out', str(out)]) == 1
     assert 'config file' in capsys.readouterr().err and not out.exists()
+
+
+def test_export_tool_dense_camera_plan(demo, tmp_path):
+    """--camera-plan dense: no pair bound in the manifest or the graph, the eager outputs."""
+    out = tmp_path / 'dense'
+    main = load_tool('deployment/export_onnx').main
+    assert main([DEMO_CFG, demo['ckpt'], '--out', str(out), '--camera-plan', 'dense',
+                 '--cfg-options', *demo['options']]) == 0
+    manifest = json.load(open(out / 'graphs.json'))
+    assert 'camera_pairs' not in manifest
+    assert manifest['graphs']['full']['outputs'] == manifest['outputs']
+    ops = {n.op_type for n in onnx.load(str(out / 'full.onnx')).graph.node}
+    assert 'TopK' not in ops and 'GridSample' in ops
+    errors = rel_err(build_backend('onnxruntime', str(out), 1)(demo['inputs']), demo['ref'])
+    assert max(errors.values()) <= TOL, errors

@@ -236,34 +236,46 @@ def test_module_dtype_follows_inputs(dtype):
 
 
 @pytest.mark.parametrize('shapes', [[(7, 9)], [(6, 8), (6, 8)], [(6, 8), (3, 4), (6, 8)]])
-def test_fast_path_equals_reference(shapes):
-    """ms_deform_attn (fast: grouped levels, channels-last values, point-major sums) equals the
-    per-level reference within float rounding, for one level, equal-shape levels (the temporal
-    self-attention's case) and mixed shapes; samples outside the map included."""
+def test_grid_form_equals_reference(shapes):
+    """ms_deform_attn_grid (the exported form: point-major grid, plane multiply-adds) equals the
+    per-level reference, and with camera_index (N maps stacked into one, each query reading its
+    own) equals the reference run on each query's own map: in float64 to 1e-12, samples far
+    outside and on the border included, NaN as the reference on one map and zeros with
+    camera_index; gradients agree in float32."""
+    from tgrip.models.layers.ms_deform_attn_grid import ms_deform_attn_grid
     gen = torch.Generator().manual_seed(0)
-    bs, num_query, heads, dims, points = 2, 11, 3, 5, 4
+    bs, num_cams, num_query, heads, dims, points = 2, 3, 11, 3, 5, 4
     num_value = sum(h * w for h, w in shapes)
-    value = torch.randn(bs, num_value, heads, dims, generator=gen)
-    loc = torch.rand(bs, num_query, heads, len(shapes), points, 2, generator=gen) * 1.4 - 0.2
-    weights = torch.rand(bs, num_query, heads, len(shapes), points, generator=gen)
-    fast = ms_deform_attn(value, shapes, loc, weights)
-    ref = msda_mod.ms_deform_attn_pytorch(value, shapes, loc, weights)
-    with msda_mod.reference_attention():
-        assert torch.equal(ms_deform_attn(value, shapes, loc, weights), ref)
-    assert fast.shape == ref.shape == (bs, num_query, heads * dims)
-    torch.testing.assert_close(fast, ref, rtol=1e-6, atol=1e-6)
-    # and in float64, where rounding is negligible, to 1e-12
-    fast64 = msda_mod.ms_deform_attn_fast(value.double(), shapes, loc.double(), weights.double())
-    ref64 = msda_mod.ms_deform_attn_pytorch(value.double(), shapes, loc.double(),
-                                            weights.double())
-    torch.testing.assert_close(fast64, ref64, rtol=1e-12, atol=1e-12)
-    # gradients flow to values, locations and weights alike
-    v, lo, wt = (t.clone().requires_grad_() for t in (value, loc, weights))
-    msda_mod.ms_deform_attn_fast(v, shapes, lo, wt).square().sum().backward()
-    v2, lo2, wt2 = (t.clone().requires_grad_() for t in (value, loc, weights))
+    value = torch.randn(bs, num_cams, num_value, heads, dims, generator=gen,
+                        dtype=torch.float64)
+    loc = torch.rand(bs, num_query, heads, len(shapes), points, 2, generator=gen,
+                     dtype=torch.float64) * 1.6 - 0.3
+    loc[0, 1, 0, 0, 0] = float('nan')
+    loc[1, 2, 1, 0, 1] = torch.tensor([0.0, 1.0], dtype=torch.float64)  # on the border
+    weights = torch.rand(bs, num_query, heads, len(shapes), points, generator=gen,
+                         dtype=torch.float64)
+    ref_loc = loc.nan_to_num(nan=-1.0)  # NaN reads zeros, as far outside
+    plain = ms_deform_attn_grid(value[:, 0], shapes, loc, weights)
+    ref = msda_mod.ms_deform_attn_pytorch(value[:, 0], shapes, loc, weights)
+    assert plain.shape == (bs, num_query, heads * dims)
+    torch.testing.assert_close(plain, ref, rtol=1e-12, atol=1e-12, equal_nan=True)
+    torch.testing.assert_close(ms_deform_attn_grid(value[:, 0], shapes, ref_loc, weights),
+                               msda_mod.ms_deform_attn_pytorch(value[:, 0], shapes, ref_loc,
+                                                               weights), rtol=1e-12, atol=1e-12)
+    cams = torch.randint(0, num_cams, (bs, num_query), generator=gen)
+    stacked = ms_deform_attn_grid(value, shapes, loc, weights, camera_index=cams)
+    own = value[torch.arange(bs)[:, None], cams]  # (B, Q, S, M, D): each query's map
+    ref_cams = torch.stack([msda_mod.ms_deform_attn_pytorch(
+        own[:, q], shapes, ref_loc[:, q:q + 1], weights[:, q:q + 1])[:, 0]
+        for q in range(num_query)], 1)
+    torch.testing.assert_close(stacked, ref_cams, rtol=1e-12, atol=1e-12)
+    v, lo, wt = (t[:, 0].float().clone().requires_grad_() if t is value else
+                 t.float().clone().requires_grad_() for t in (value, ref_loc, weights))
+    ms_deform_attn_grid(v, shapes, lo, wt).square().sum().backward()
+    v2, lo2, wt2 = (t.detach().clone().requires_grad_() for t in (v, lo, wt))
     msda_mod.ms_deform_attn_pytorch(v2, shapes, lo2, wt2).square().sum().backward()
     for a, b in ((v, v2), (lo, lo2), (wt, wt2)):
-        torch.testing.assert_close(a.grad, b.grad, rtol=1e-5, atol=1e-5)
+        torch.testing.assert_close(a.grad, b.grad, rtol=1e-4, atol=1e-4)
 
 
 @pytest.mark.parametrize('shapes', [[(7, 9)], [(6, 8), (6, 8)], [(6, 8), (3, 4), (6, 8)]])

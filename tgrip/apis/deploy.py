@@ -30,16 +30,18 @@ def pipeline_img_shape(cfg: Config, split: str = 'test') -> Tuple[int, int]:
                       'give the image size (--img H W)')
 
 
-def build_export_model(cfg: Config, weights: Union[None, str, torch.nn.Module] = None):
+def build_export_model(cfg: Config, weights: Union[None, str, torch.nn.Module] = None,
+                       camera_plan: str = 'packed'):
     """The config's model in its exportable form (:func:`export_model_cfg`), eval mode, CPU.
 
     Args:
         cfg (Config): the (resolved) config.
         weights: a checkpoint path, a built model whose state dict to copy (its training-only
             parts are skipped), or None (the model's own initialisation).
+        camera_plan (str): ``'packed'`` or ``'dense'`` (:func:`export_model_cfg`).
     """
     cfg = Config(dict(cfg))  # a copy: the caller's model config stays as it is
-    cfg.model = export_model_cfg(cfg.model)
+    cfg.model = export_model_cfg(cfg.model, camera_plan)
     if isinstance(weights, str) and not osp.isfile(weights):
         raise FileNotFoundError(f'checkpoint file "{weights}" does not exist')
     model = init_model(cfg, weights if isinstance(weights, str) else None, 'cpu')
@@ -56,17 +58,19 @@ def build_export_model(cfg: Config, weights: Union[None, str, torch.nn.Module] =
 
 def export_from_config(cfg: Config, weights: Union[None, str, torch.nn.Module], out_dir: str,
                        split: str = 'full', img_shape: Optional[Sequence[int]] = None,
-                       opset: int = DEFAULT_OPSET, num_cams: Optional[int] = None) -> dict:
+                       opset: int = DEFAULT_OPSET, num_cams: Optional[int] = None,
+                       camera_plan: str = 'packed') -> dict:
     """Export the config's inference network with ``weights`` to ``out_dir``
     (:func:`export_onnx`); ``img_shape`` defaults to the test pipeline's, T_in to the test
-    dataset's ``input_frames``, N to its ``cam_order`` (6). Returns the manifest."""
+    dataset's ``input_frames``, N to its ``cam_order`` (6); ``camera_plan`` as in
+    :func:`export_model_cfg`. Returns the manifest."""
     img_shape = tuple(img_shape or pipeline_img_shape(cfg))
     dataset = (cfg.get('test_dataloader') or {}).get('dataset') or {}
     num_frames = len(tuple(dataset.get('input_frames', (-2, -1, 0))))
     if num_cams is None:
         cams = dataset.get('cam_order')
         num_cams = len(cams) if cams else 6
-    model = build_export_model(cfg, weights)
+    model = build_export_model(cfg, weights, camera_plan)
     return export_onnx(model, out_dir, img_shape, split=split, opset=opset,
                        num_frames=num_frames, num_cams=num_cams)
 

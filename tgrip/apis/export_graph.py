@@ -3,12 +3,14 @@ from typing import List, Sequence, Tuple
 
 from torch import Tensor, nn
 
-__all__ = ['ExportGraph', 'GRAPH_PARTS', 'POSE_INPUTS']
+__all__ = ['ExportGraph', 'GRAPH_PARTS', 'POSE_INPUTS', 'PAIRS_OUTPUT']
 
 # what one exported graph computes (``tools/deployment/export_onnx.py --split``)
 GRAPH_PARTS = ('full', 'image_encoder', 'bev')
 # the calibration / ego-motion inputs of the full and the BEV graph, in graph-input order
 POSE_INPUTS = ('cam2img', 'cam2ego', 'ego2present', 'ego_prev2cur', 'bev_aug')
+# the extra output of graphs with a packed camera plan: (B, T_in) visible (camera, query) pairs
+PAIRS_OUTPUT = 'camera_pairs'
 
 
 class ExportGraph(nn.Module):
@@ -27,6 +29,10 @@ class ExportGraph(nn.Module):
     - ``'bev'``: L levels (B, T_in, N, C, H_l, W_l) of the window and the pose inputs of
       ``'full'`` -> the head outputs (:func:`tgrip.apis.forward_from_img_feats`).
 
+    With the spatial cross-attention's packed camera plan, ``'full'`` and ``'bev'`` end with one
+    more output, ``camera_pairs`` (B, T_in) int64: each frame's visible (camera, query) pairs,
+    which the runtime checks against the plan's slots (more would have dropped queries).
+
     Args:
         model (TGRIP): built in eval mode, ideally with the export modes of
             :func:`tgrip.apis.onnx_export.export_model_cfg`.
@@ -44,6 +50,10 @@ class ExportGraph(nn.Module):
         self.part = part
         self.img_shape = tuple(int(s) for s in img_shape)
         self.output_names = list(output_names)
+        encoder = getattr(model, 'bev_encoder', None)
+        slots = getattr(encoder, 'packed_slots', None)
+        self.with_pairs = part != 'image_encoder' and slots is not None and \
+            slots(1) is not None
 
     def _poses(self, tensors: Sequence[Tensor]) -> dict:
         return dict(zip(POSE_INPUTS, tensors))
@@ -65,4 +75,10 @@ class ExportGraph(nn.Module):
         else:
             num_levels = len(tensors) - len(POSE_INPUTS)
             levels, poses = list(tensors[:num_levels]), self._poses(tensors[num_levels:])
-        return self._heads(forward_from_img_feats(model, levels, poses, self.img_shape))
+        heads = self._heads(forward_from_img_feats(model, levels, poses, self.img_shape))
+        if not self.with_pairs:
+            return heads
+        pairs = model.bev_encoder.camera_pairs(
+            poses['cam2img'], poses['cam2ego'], poses['ego2present'], poses['bev_aug'],
+            self.img_shape, levels[0].shape[-2:])
+        return (*heads, pairs)

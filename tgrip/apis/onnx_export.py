@@ -13,10 +13,13 @@ the image size, T_in and N, so a runtime backend needs nothing else.
 Export-friendly forms (chosen by constructor arguments that :func:`export_model_cfg` sets; the
 eager default model keeps its faster paths and the same weights load into both):
 
-- the spatial cross-attention's camera plan is *dense* (``plan_mode='dense'``): every BEV query
-  in every camera, masked, at the fixed size N x bev_h x bev_w, instead of each camera's visible
-  queries re-batched to a data-dependent size (``int(counts.max())``). Exact (to float
-  rounding); it costs more sampling work in the cross-attention (see docs/deployment.md);
+- the spatial cross-attention's camera plan is *packed* (``plan_mode='packed'``, the default
+  ``camera_plan``) or *dense* (``'dense'``) instead of each camera's visible queries
+  re-batched to a data-dependent size (``int(counts.max())``). Packed: the frame's visible
+  (camera, query) pairs in a fixed number of slots (``packed_pairs`` x Q, 1.5 by default; the
+  graphs output each frame's pair count, ``camera_pairs``, and the runtime backends refuse a
+  window with more pairs than slots). Dense: every query in every camera, masked, several times
+  the sampling work. Both exact (to float rounding); see docs/deployment.md;
 - ``ego2present`` and ``cam2ego`` are inverted in closed form as rigid transforms
   (``pose_inverse='rigid'``): ONNX has no matrix solve;
 - deformable attention samples with ``grid_sample`` (ONNX ``GridSample``), not with the
@@ -38,7 +41,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import torch
 from torch import Tensor
 
-from .export_graph import POSE_INPUTS, ExportGraph
+from .export_graph import PAIRS_OUTPUT, POSE_INPUTS, ExportGraph
 from .streaming_predictor import forward_from_img_feats
 
 __all__ = ['ExportError', 'export_model_cfg', 'export_onnx', 'example_inputs',
@@ -53,17 +56,20 @@ MANIFEST = 'graphs.json'
 SELF_ATTENTIONS = ('TemporalSelfAttention', 'BEVDeformableSelfAttention')
 CROSS_ATTENTIONS = ('SpatialCrossAttention', )
 EAGER_REWRITES = ('winograd', 'fold_bn', 'fast_gelu')
+# the spatial cross-attention's static-shape plans (``export_model_cfg(camera_plan=...)``)
+CAMERA_PLANS = ('packed', 'dense')
 
 
 class ExportError(RuntimeError):
     """A config that cannot be exported, or an export that failed."""
 
 
-def export_model_cfg(model_cfg: dict) -> dict:
+def export_model_cfg(model_cfg: dict, camera_plan: str = 'packed') -> dict:
     """A copy of a TGRIP model config in its exportable form (see the module docstring).
 
     Args:
         model_cfg (dict): ``cfg.model`` (late-bound fields resolved).
+        camera_plan (str): the spatial cross-attention's plan, ``'packed'`` or ``'dense'``.
 
     Returns:
         dict: the config without semantic head, losses, loss weighting and pretrained /
@@ -73,6 +79,8 @@ def export_model_cfg(model_cfg: dict) -> dict:
         ExportError: for parts whose exportable form is unknown (another BEV encoder or
             attention type).
     """
+    if camera_plan not in CAMERA_PLANS:
+        raise ExportError(f'camera_plan must be one of {CAMERA_PLANS}, got {camera_plan!r}')
     cfg = copy.deepcopy(dict(model_cfg))
     if cfg.get('type', 'TGRIP') != 'TGRIP':
         raise ExportError(f'model.type={cfg.get("type")!r}: only TGRIP models are exported')
@@ -104,7 +112,7 @@ def export_model_cfg(model_cfg: dict) -> dict:
             raise ExportError(f'bev_encoder.layer_cfg.{name}.type={kind!r} has no exportable '
                               f'form (known: {known})')
         part['sampling'] = 'grid_sample'
-    cross_attn['plan_mode'] = 'dense'
+    cross_attn['plan_mode'] = camera_plan
     layer.update(self_attn_cfg=self_attn, cross_attn_cfg=cross_attn, ffn_chunk=None)
     enc.update(layer_cfg=layer, pose_inverse='rigid', with_cp=False)
     cfg['bev_encoder'] = enc
@@ -236,8 +244,12 @@ def export_onnx(model, out_dir: str, img_shape: Sequence[int], split: str = 'ful
     else:
         parts = [('image_encoder', (inputs['imgs'][:, -1:], ), ['imgs'], level_names),
                  ('bev', (*levels, *poses), [*level_names, *POSE_INPUTS], output_names)]
+    slots = None
     for part, args, in_names, out_names in parts:
         module = ExportGraph(model, part, img_shape, output_names).eval()
+        if module.with_pairs:
+            out_names = [*out_names, PAIRS_OUTPUT]
+            slots = model.bev_encoder.packed_slots(int(num_cams))
         path = osp.join(out_dir, f'{part}.onnx')
         _export_one(module, args, in_names, out_names, path, int(opset))
         graphs[part] = dict(file=f'{part}.onnx',
@@ -247,6 +259,8 @@ def export_onnx(model, out_dir: str, img_shape: Sequence[int], split: str = 'ful
                     num_frames=int(num_frames), num_cams=int(num_cams),
                     levels=[list(f.shape) for f in levels], outputs=output_names,
                     output_shapes={k: list(v.shape) for k, v in heads.items()}, graphs=graphs)
+    if slots is not None:
+        manifest['camera_pairs'] = dict(output=PAIRS_OUTPUT, slots=int(slots))
     tmp = osp.join(out_dir, f'.{MANIFEST}.tmp')
     with open(tmp, 'w') as f:
         json.dump(manifest, f, indent=1)

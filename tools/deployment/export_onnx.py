@@ -1,7 +1,8 @@
 """Export a TGRIP inference network (no semantic head) to ONNX.
 
     python tools/deployment/export_onnx.py CONFIG CHECKPOINT --out DIR [--img H W]
-        [--split full|streaming] [--opset N] [--cfg-options k=v ...]
+        [--split full|streaming] [--camera-plan packed|dense] [--opset N]
+        [--cfg-options k=v ...]
 
 ``CHECKPOINT`` is a training, exported (``tools/export.py``) or converted checkpoint, or
 ``none`` for the model's own initialisation (tests, benchmarks). ``--split full`` writes
@@ -9,8 +10,8 @@
 ``--split streaming`` writes ``DIR/image_encoder.onnx`` (one frame's N images -> neck levels)
 and ``DIR/bev.onnx`` (levels of the T_in frames + poses -> head outputs). ``DIR/graphs.json``
 lists the inputs and outputs. Default opset 18 (>= 17); only default-domain ONNX ops.
-The export-friendly forms the graphs use (dense camera plan, closed-form rigid inverses,
-grid_sample sampling) and their cost are described in docs/deployment.md.
+The export-friendly forms the graphs use (packed or dense camera plan, closed-form rigid
+inverses, grid_sample sampling) and their cost are described in docs/deployment.md.
 
 Exit status 1 with a one-line error for a missing config or checkpoint, a config without an
 exportable form, or a failed export; nothing is left under a final file name then.
@@ -33,6 +34,8 @@ def parse_args(argv=None):
     parser.add_argument('--img', nargs=2, type=int, metavar=('H', 'W'), default=None,
                         help="network image size (default: the test pipeline's)")
     parser.add_argument('--split', choices=['full', 'streaming'], default='full')
+    parser.add_argument('--camera-plan', choices=['packed', 'dense'], default='packed',
+                        help="the spatial cross-attention's static plan (docs/deployment.md)")
     parser.add_argument('--opset', type=int, default=18)
     parser.add_argument('--threads', type=int, default=None, help='torch intra-op threads')
     parser.add_argument('--cfg-options', nargs='+', action=DictAction,
@@ -56,7 +59,8 @@ def main(argv=None) -> int:
         cfg = load_config(args.config, args.cfg_options)
         start = time.perf_counter()
         manifest = export_from_config(cfg, ckpt, args.out, split=args.split,
-                                      img_shape=args.img, opset=args.opset)
+                                      img_shape=args.img, opset=args.opset,
+                                      camera_plan=args.camera_plan)
     except (FileNotFoundError, ExportError, KeyError, ValueError) as err:
         print(f'error: {err}', file=sys.stderr)
         return 1

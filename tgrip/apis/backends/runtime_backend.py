@@ -49,6 +49,8 @@ class RuntimeBackend:
         self.output_names: List[str] = list(self.manifest['outputs'])
         self.img_shape = tuple(self.manifest['img_shape'])
         self.num_frames = int(self.manifest['num_frames'])
+        # the packed camera plan's slots (None: the graphs have no bound to check)
+        self.pair_slots = (self.manifest.get('camera_pairs') or {}).get('slots')
         self._graphs = {}
         for part, info in self.manifest['graphs'].items():
             file = osp.join(graph_dir, info['file'])
@@ -73,6 +75,18 @@ class RuntimeBackend:
         feeds = {n: np.ascontiguousarray(tensors[n].detach().cpu().numpy(), dtype=np.float32)
                  for n in names}
         return [torch.from_numpy(np.asarray(a)) for a in self._run(graph, feeds)]
+
+    def _check_pairs(self, outs: List[Tensor]) -> None:
+        """Refuse a window with more visible (camera, query) pairs than the packed camera
+        plan's slots (the graph then dropped queries): the last graph output holds them."""
+        if self.pair_slots is None:
+            return
+        most = int(outs[-1].max())
+        if most > self.pair_slots:
+            raise BackendError(
+                f'a frame has {most} visible (camera, query) pairs, the graphs in '
+                f'{self.graph_dir} have {self.pair_slots} slots: export again with a larger '
+                'model.bev_encoder.layer_cfg.cross_attn_cfg.packed_pairs (--cfg-options)')
 
     def _check_img_shape(self, imgs: Tensor) -> None:
         if tuple(imgs.shape[-2:]) != self.img_shape:
@@ -114,6 +128,7 @@ class RuntimeBackend:
             feeds = {f'level{i}': lv[b:b + 1] for i, lv in enumerate(levels)}
             feeds.update({k: inputs[k][b:b + 1] for k in POSE_INPUTS})
             outs.append(self.run_graph('bev', feeds))
+            self._check_pairs(outs[-1])
         return self._outputs(outs)
 
     def __call__(self, inputs: Dict[str, Tensor]) -> Dict[str, Tensor]:
@@ -128,6 +143,7 @@ class RuntimeBackend:
         for b in range(imgs.shape[0]):
             outs.append(self.run_graph('full', {k: inputs[k][b:b + 1]
                                                 for k in ('imgs', *POSE_INPUTS)}))
+            self._check_pairs(outs[-1])
         return self._outputs(outs, device=imgs.device)
 
     @staticmethod

@@ -309,6 +309,24 @@ class BEVFormerEncoder(nn.Module):
         shape = (bs, num_frames, num_cams, self.bev_h * self.bev_w, self.num_z_anchors)
         return ref.view(*shape, 2), valid.view(*shape)
 
+    def packed_slots(self, num_cams: int) -> Optional[int]:
+        """Slots of the spatial cross-attention's packed camera plan for ``num_cams`` cameras
+        (the bound on a frame's visible (camera, query) pairs), or None for other plans."""
+        scas = [getattr(layer, 'cross_attn', None) for layer in self.layers]
+        slots = {sca.max_pairs(num_cams, self.bev_h * self.bev_w) for sca in scas
+                 if isinstance(sca, SpatialCrossAttention) and sca.plan_mode == 'packed'}
+        return min(slots) if slots else None
+
+    def camera_pairs(self, cam2img: torch.Tensor, cam2ego: torch.Tensor,
+                     ego2present: torch.Tensor, bev_aug: Optional[torch.Tensor],
+                     img_shape: Sequence[int],
+                     feat_shape: Optional[Sequence[int]] = None) -> torch.Tensor:
+        """(B, T) int64: each frame's visible (camera, query) pairs (arguments of
+        :meth:`project_pillars`), which must not exceed :meth:`packed_slots`."""
+        _, mask = self.project_pillars(cam2img, cam2ego, ego2present, bev_aug, img_shape,
+                                       feat_shape)
+        return SpatialCrossAttention.pair_counts(mask)
+
     def _levels(self, img_feats: Union[torch.Tensor, Sequence[torch.Tensor]]) -> List[torch.Tensor]:
         feats = [img_feats] if isinstance(img_feats, torch.Tensor) else list(img_feats)
         if len(feats) != self.num_feature_levels:
@@ -348,10 +366,11 @@ class BEVFormerEncoder(nn.Module):
         ref_bev = bev_reference_points(h, w, ref_cam.device, ref_cam.dtype)
         ref_bev = ref_bev[None].expand(bs, -1, -1)
 
-        # The SCA's re-batching depends only on the frame's projections: computed once per frame
-        # and shared by the layers (when they all use SpatialCrossAttention).
-        share_plan = all(isinstance(getattr(layer, 'cross_attn', None), SpatialCrossAttention)
-                         and layer.cross_attn.plan_mode == 'sparse' for layer in self.layers)
+        # The SCA's camera plan depends only on the frame's projections: computed once per frame
+        # and shared by the layers (when they all use SpatialCrossAttention with one plan).
+        planners = [getattr(layer, 'cross_attn', None) for layer in self.layers]
+        share_plan = all(isinstance(sca, SpatialCrossAttention) for sca in planners) and \
+            len({sca.plan_key for sca in planners}) == 1
         outputs, prev = [], None
         for t in range(num_frames):
             past = t < num_frames - 1
@@ -360,8 +379,7 @@ class BEVFormerEncoder(nn.Module):
                 value, shapes = SpatialCrossAttention.flatten_img_feats([f[:, t] for f in feats])
                 query = query0
                 use_cp = use_checkpoint(self, self.with_cp)
-                plan = SpatialCrossAttention.camera_plan(ref_cam[:, t], bev_mask[:, t]) \
-                    if share_plan else None
+                plan = planners[0].plan(ref_cam[:, t], bev_mask[:, t]) if share_plan else None
                 for layer in self.layers:
                     args = (query, (h, w), value, shapes, ref_cam[:, t], bev_mask[:, t])
                     kwargs = dict(prev_bev=prev, query_pos=pos, reference_points_bev=ref_bev,

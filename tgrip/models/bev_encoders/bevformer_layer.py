@@ -93,8 +93,8 @@ class BEVFormerLayer(nn.Module):
             query_pos (Tensor, optional): (B, H*W, C) or (H*W, C).
             reference_points_bev (Tensor, optional): TSA reference points, see
                 :class:`TemporalSelfAttention`.
-            camera_plan (dict, optional): :meth:`SpatialCrossAttention.camera_plan` of this
-                frame, shared by the encoder's layers (passed on as the SCA's ``plan``).
+            camera_plan (dict, optional): :meth:`SpatialCrossAttention.plan` of this frame,
+                shared by the encoder's layers (passed on as the SCA's ``plan``).
 
         Returns:
             Tensor: (B, H*W, C).

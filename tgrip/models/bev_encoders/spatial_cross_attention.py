@@ -13,14 +13,23 @@ and added back as rows of the flattened (B*Q, C) map (``index_select`` / ``index
 same values as a ``gather`` / ``scatter_add_`` of an expanded view, read and written as whole
 rows).
 
-``plan_mode='dense'`` is the exportable form (``tools/deployment/export_onnx.py``): the number
-of queries a camera sees depends on the calibration and ego poses, which an exported graph takes
-as inputs, so there is no static size to re-batch to. The dense plan runs every query in every
-camera (K = Q, no sort, no gather / scatter) with the anchor mask, zeroes the outputs of the
-queries a camera does not see and sums over the cameras. Same result to float rounding; the
-deformable attention then does N*Q instead of N*K_max query rows (6 cameras: several times the
-sampling work of the sparse plan).
+Two static-shape plans for exported graphs (``tools/deployment/export_onnx.py``), where the
+number of queries a camera sees depends on the calibration and ego poses (graph inputs):
+
+- ``plan_mode='packed'`` (the export default): the visible (camera, query) pairs of the frame,
+  in (camera, query) order, packed into a fixed P = ``ceil(packed_pairs x Q)`` slots (``TopK``
+  of the visibility flags); each slot samples its own camera (``camera_index`` of
+  :class:`MSDeformAttn3D`) and the results are added back per query (``scatter_add``). On the
+  nuScenes rig a frame has 1.0-1.15 Q pairs (each query is seen by one camera, a few by two),
+  so P = 1.5 Q runs about a quarter of the dense plan's rows. More pairs than slots would drop
+  queries: eager forwards raise, and exported graphs report the count (:meth:`pair_counts`)
+  for the runtime to check;
+- ``plan_mode='dense'``: every query in every camera (N Q rows), masked, summed over the
+  cameras. No bound, several times the sampling work.
+
+All plans give the same result to float rounding.
 """
+import math
 from typing import List, Optional, Sequence, Tuple
 
 import torch
@@ -31,9 +40,10 @@ from tgrip.registry import MODELS
 
 __all__ = ['SpatialCrossAttention', 'PLAN_MODES']
 
-# 'sparse': each camera's visible queries re-batched (data-dependent size); 'dense': all queries
-# in every camera, masked (static shapes: exportable)
-PLAN_MODES = ('sparse', 'dense')
+# 'sparse': each camera's visible queries re-batched (data-dependent size); 'packed': the
+# visible (camera, query) pairs in a bounded number of slots; 'dense': all queries in every
+# camera, masked (the last two have static shapes: exportable)
+PLAN_MODES = ('sparse', 'packed', 'dense')
 
 
 @MODELS.register_module()
@@ -49,8 +59,9 @@ class SpatialCrossAttention(nn.Module):
         dropout (float): on the projected output before the residual.
         mask_invalid_points (bool): anchors that do not project into a camera get no attention
             weight in that camera (see :class:`MSDeformAttn3D`).
-        plan_mode (str): ``'sparse'`` (default, :meth:`camera_plan`) or ``'dense'`` (static
-            shapes, for exported graphs; see the module docstring).
+        plan_mode (str): ``'sparse'`` (default, :meth:`camera_plan`), ``'packed'`` or
+            ``'dense'`` (static shapes, for exported graphs; see the module docstring).
+        packed_pairs (float): ``'packed'``: slots per frame as a multiple of Q (> 0).
         sampling (str): ``'gather'`` or ``'grid_sample'`` (exportable), see
             :class:`tgrip.models.layers.MSDeformAttn`.
     """
@@ -58,12 +69,16 @@ class SpatialCrossAttention(nn.Module):
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_levels: int = 1,
                  num_z_anchors: int = 8, points_per_anchor: int = 1, dropout: float = 0.1,
                  mask_invalid_points: bool = True, plan_mode: str = 'sparse',
-                 sampling: str = 'gather'):
+                 sampling: str = 'gather', packed_pairs: float = 1.5):
         super().__init__()
         if plan_mode not in PLAN_MODES:
             raise ValueError(f'SpatialCrossAttention: plan_mode must be one of {PLAN_MODES}, '
                              f'got {plan_mode!r}')
+        if not packed_pairs > 0:
+            raise ValueError(f'SpatialCrossAttention: packed_pairs must be > 0, got '
+                             f'{packed_pairs!r}')
         self.plan_mode = plan_mode
+        self.packed_pairs = float(packed_pairs)
         self.embed_dims = embed_dims
         self.num_levels = num_levels
         self.deformable_attention = MSDeformAttn3D(
@@ -126,6 +141,77 @@ class SpatialCrossAttention(nn.Module):
                     filled_rows=rows[filled], ref=ref, mask=mask & slot_ok[..., None],
                     hits=visible.sum(1).clamp(min=1))
 
+    def max_pairs(self, num_cams: int, num_query: int) -> int:
+        """P, the slots of the packed plan for N cameras and Q queries (<= N Q)."""
+        return min(num_cams * num_query, math.ceil(self.packed_pairs * num_query))
+
+    @staticmethod
+    def pair_counts(bev_mask: torch.Tensor) -> torch.Tensor:
+        """(..., N, Q, Z) anchor mask -> (...) int64, the visible (camera, query) pairs."""
+        return bev_mask.any(-1).flatten(-2).sum(-1)
+
+    @staticmethod
+    def packed_plan(reference_points_cam: torch.Tensor, bev_mask: torch.Tensor,
+                    max_pairs: int) -> dict:
+        """The visible (camera, query) pairs of a frame in ``max_pairs`` slots.
+
+        Args:
+            reference_points_cam (Tensor): (B, N, Q, Z, 2), as in :meth:`forward`.
+            bev_mask (Tensor): (B, N, Q, Z) bool.
+            max_pairs (int): P slots (<= N Q).
+
+        Returns:
+            dict: ``query_index`` / ``camera_index`` (B, P) int64 of each slot (visible pairs
+            first, in (camera, query) order); ``ok`` (B, P) bool, the slot holds a visible
+            pair; ``ref`` (B, P, Z, 2) and ``mask`` (B, P, Z) the slot's anchors (mask False in
+            empty slots); ``hits`` (B, Q) cameras that see each query (clamped >= 1);
+            ``pairs`` (B,) the visible pairs (more than P: queries were dropped).
+        """
+        bs, num_cams, num_query, num_z = bev_mask.shape
+        total = num_cams * num_query
+        if total >= 2 ** 24:  # the ranks below must be exact in float32
+            raise ValueError(f'packed camera plan: N Q = {total} pairs exceed 2^24')
+        visible = bev_mask.any(-1)  # (B, N, Q)
+        # rank total..1 in (camera, query) order: TopK keeps the visible pairs first, in order
+        rank = torch.arange(total, 0, -1, device=bev_mask.device, dtype=torch.float32)
+        score, pair = (visible.reshape(bs, total).to(torch.float32) * rank).topk(
+            min(int(max_pairs), total), dim=1)
+        ok = score > 0
+        ref = reference_points_cam.reshape(bs, total, num_z, 2).gather(
+            1, pair[..., None, None].expand(-1, -1, num_z, 2))
+        mask = bev_mask.reshape(bs, total, num_z).gather(1, pair[..., None].expand(-1, -1, num_z))
+        return dict(query_index=pair % num_query, camera_index=pair // num_query, ok=ok,
+                    ref=ref, mask=mask & ok[..., None], hits=visible.sum(1).clamp(min=1),
+                    pairs=visible.reshape(bs, total).sum(1))
+
+    def plan(self, reference_points_cam: torch.Tensor, bev_mask: torch.Tensor) -> Optional[dict]:
+        """This module's plan of a frame (:meth:`camera_plan` or :meth:`packed_plan`; None
+        for the dense plan), which the encoder shares between layers of equal :attr:`plan_key`.
+
+        Raises:
+            RuntimeError: packed plan, eager forward, more visible pairs than slots.
+        """
+        if self.plan_mode == 'sparse':
+            return self.camera_plan(reference_points_cam, bev_mask)
+        if self.plan_mode == 'dense':
+            return None
+        num_cams, num_query = bev_mask.shape[1:3]
+        slots = self.max_pairs(num_cams, num_query)
+        plan = self.packed_plan(reference_points_cam, bev_mask, slots)
+        if not (torch.compiler.is_compiling() or torch.jit.is_tracing()):
+            most = int(plan['pairs'].max())
+            if most > slots:
+                raise RuntimeError(
+                    f'SpatialCrossAttention: {most} visible (camera, query) pairs, the packed '
+                    f'plan has {slots} slots (packed_pairs={self.packed_pairs} x {num_query} '
+                    f'queries); raise packed_pairs')
+        return plan
+
+    @property
+    def plan_key(self) -> tuple:
+        """Layers whose plans are interchangeable have equal keys."""
+        return (self.plan_mode, self.packed_pairs if self.plan_mode == 'packed' else None)
+
     def forward(self, query: torch.Tensor, value: torch.Tensor,
                 spatial_shapes: Sequence[Sequence[int]], reference_points_cam: torch.Tensor,
                 bev_mask: torch.Tensor, query_pos: Optional[torch.Tensor] = None,
@@ -140,9 +226,9 @@ class SpatialCrossAttention(nn.Module):
             bev_mask (Tensor): (B, N, Q, Z) bool, True = the anchor projects into that image.
             query_pos (Tensor, optional): (B, Q, C) or (Q, C), added to the query that predicts
                 offsets and weights.
-            plan (dict, optional): :meth:`camera_plan` of ``reference_points_cam`` and
-                ``bev_mask``, when the caller shares it between layers; computed here if None.
-                Not used by ``plan_mode='dense'``.
+            plan (dict, optional): :meth:`plan` of ``reference_points_cam`` and ``bev_mask``,
+                when the caller shares it between layers; computed here if None. Not used by
+                ``plan_mode='dense'``.
 
         Returns:
             Tensor: (B, Q, C) = query + dropout(output_proj(mean over the cameras that see it)).
@@ -153,7 +239,9 @@ class SpatialCrossAttention(nn.Module):
             return self._forward_dense(query, value, spatial_shapes, reference_points_cam,
                                        bev_mask, query_pos)
         if plan is None:
-            plan = self.camera_plan(reference_points_cam, bev_mask)
+            plan = self.plan(reference_points_cam, bev_mask)
+        if self.plan_mode == 'packed':
+            return self._forward_packed(query, value, spatial_shapes, plan, query_pos)
         max_len = plan['index'].shape[-1]
         steer = query if query_pos is None else query + query_pos
         q = steer.reshape(bs * num_query, ch).index_select(0, plan['rows'])
@@ -169,6 +257,22 @@ class SpatialCrossAttention(nn.Module):
         filled = out.reshape(bs * num_cams * max_len, ch).index_select(0, plan['filled'])
         summed = out.new_zeros(bs * num_query, ch).index_add_(
             0, plan['filled_rows'], filled).view(bs, num_query, ch)
+        out = self.output_proj(summed / plan['hits'][..., None].to(out.dtype))
+        return query + self.dropout(out)
+
+    def _forward_packed(self, query: torch.Tensor, value: torch.Tensor,
+                        spatial_shapes: Sequence[Sequence[int]], plan: dict,
+                        query_pos: Optional[torch.Tensor]) -> torch.Tensor:
+        """:meth:`forward` with the packed plan (:meth:`packed_plan`; shapes as there)."""
+        bs, num_query, ch = query.shape
+        steer = query if query_pos is None else query + query_pos
+        slot_query = plan['query_index'][..., None].expand(-1, -1, ch)  # (B, P, C)
+        out = self.deformable_attention(
+            steer.expand(bs, -1, -1).gather(1, slot_query), plan['ref'], value,
+            spatial_shapes, point_mask=plan['mask'], camera_index=plan['camera_index'])
+        # where, not a multiply: an empty slot holds the output of a query without anchors
+        out = torch.where(plan['ok'][..., None], out, out.new_zeros(()))
+        summed = out.new_zeros(bs, num_query, ch).scatter_add(1, slot_query, out)
         out = self.output_proj(summed / plan['hits'][..., None].to(out.dtype))
         return query + self.dropout(out)
 

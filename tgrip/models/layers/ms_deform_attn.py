@@ -2,13 +2,13 @@
 
 Hand-written in pure PyTorch: the default CPU path is one weighted gather
 (:func:`ms_deform_attn_gather`, ``F.embedding_bag``); :func:`ms_deform_attn_pytorch` (per-level
-``F.grid_sample``, the reference) and :func:`ms_deform_attn_fast` (grouped ``grid_sample``) are
-kept for checks and comparisons. No installable library ships a
-deformable attention that runs on CPU without compiled extensions: mmcv's own "PyTorch fallback"
-lives in ``mmcv.ops.multi_scale_deform_attn``, whose import loads the compiled ``mmcv._ext`` and
-therefore fails under mmcv-lite (our dependency). When full mmcv *is* installed and the tensors are
-on CUDA, :func:`ms_deform_attn` dispatches to mmcv's compiled kernel (guarded import, never
-required).
+``F.grid_sample``) is the reference for checks, and ``sampling='grid_sample'`` (exported graphs)
+runs :func:`tgrip.models.layers.ms_deform_attn_grid.ms_deform_attn_grid`. No installable
+library ships a deformable attention that runs on CPU without compiled extensions: mmcv's own
+"PyTorch fallback" lives in ``mmcv.ops.multi_scale_deform_attn``, whose import loads the
+compiled ``mmcv._ext`` and therefore fails under mmcv-lite (our dependency). When full mmcv *is*
+installed and the tensors are on CUDA, :func:`ms_deform_attn` dispatches to mmcv's compiled
+kernel (guarded import, never required).
 
 Sampling convention (shared with mmcv's kernel): a location ``(x, y)`` in ``[0, 1]^2`` addresses a
 level of size ``(H, W)`` with ``align_corners=False`` semantics, i.e. the continuous pixel
@@ -25,9 +25,10 @@ from torch import nn
 
 from tgrip.registry import MODELS
 
+from .ms_deform_attn_grid import ms_deform_attn_grid
 from .weighted_row_sum import weighted_row_sum
 
-__all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch', 'ms_deform_attn_fast',
+__all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch',
            'ms_deform_attn_gather', 'gather_pixels', 'pixel_table', 'PixelTable',
            'use_gather_path', 'reference_attention', 'MSDeformAttn', 'SAMPLING_MODES']
 
@@ -101,60 +102,6 @@ def ms_deform_attn_pytorch(value: torch.Tensor, spatial_shapes: SpatialShapes,
     return out.reshape(bs, num_heads * head_dims, num_query).transpose(1, 2).contiguous()
 
 
-def ms_deform_attn_fast(value: torch.Tensor, spatial_shapes: SpatialShapes,
-                        sampling_locations: torch.Tensor,
-                        attention_weights: torch.Tensor) -> torch.Tensor:
-    """:func:`ms_deform_attn_pytorch` with fewer, cheaper passes over memory (same arguments,
-    same result up to float rounding of the weighted sum); the grid_sample formulation, 4-5x
-    slower than :func:`ms_deform_attn_gather` on CPU and no longer the default.
-
-    - One ``grid_sample`` per distinct level shape: levels of one shape (the temporal
-      self-attention's previous and current BEV) and all heads share the batch dimension.
-    - The values are sampled from a channels-last (B·M, H, W, D) copy (the one copy the
-      reference makes anyway, in the other layout): each bilinear tap then reads D contiguous
-      floats instead of D strided ones.
-    - The grid is point-major (B·M, P, Q, 2), so the samples of point p form one contiguous
-      (D, Q) slice and the attention-weighted sum over the points is P fused multiply-adds
-      (``addcmul_``) instead of a (D, Q, P) product and a reduction.
-    """
-    shapes = _shape_list(spatial_shapes)
-    bs, num_value, num_heads, head_dims = value.shape
-    _, num_query, _, num_levels, num_points, _ = sampling_locations.shape
-    _check_shapes(shapes, num_value, num_levels)
-    dtype = torch.promote_types(value.dtype, sampling_locations.dtype)  # see the reference
-    values = value.to(dtype).split([h * w for h, w in shapes], dim=1)
-    groups = {}
-    for lvl, shape in enumerate(shapes):
-        groups.setdefault(shape, []).append(lvl)
-    out = None
-    for (h, w), levels in groups.items():
-        num = len(levels)
-        # (B, G, HW, M, D) -> (B, G, M, H, W, D) -> NCHW view (B·G·M, D, H, W), channels-last
-        v = torch.stack([values[lvl] for lvl in levels], 1).permute(0, 1, 3, 2, 4)
-        v = v.reshape(bs * num * num_heads, h, w, head_dims).permute(0, 3, 1, 2)
-        sel = slice(levels[0], levels[0] + 1) if num == 1 else levels
-        # (B, Q, M, G, P, 2) -> (B, G, M, P, Q, 2)
-        grid = sampling_locations[:, :, :, sel].to(dtype).permute(0, 3, 2, 4, 1, 5)
-        grid = grid.reshape(bs * num * num_heads, num_points, num_query, 2) * 2.0 - 1.0
-        sampled = F.grid_sample(v, grid, mode='bilinear', padding_mode='zeros',
-                                align_corners=False)  # (B·G·M, D, P, Q)
-        sampled = sampled.view(bs, num * num_heads, head_dims, num_points, num_query)
-        # (B, Q, M, G, P) -> (B, G, M, 1, P, Q) -> (B, G·M, 1, P, Q)
-        wts = attention_weights[:, :, :, sel].to(dtype).permute(0, 3, 2, 4, 1).reshape(
-            bs, num * num_heads, 1, num_points, num_query)
-        m = num_heads
-        for g in range(num):  # out (B, M, D, Q) += samples of level g, point p x their weights
-            for p in range(num_points):
-                term_s = sampled[:, g * m:(g + 1) * m, :, p]
-                term_w = wts[:, g * m:(g + 1) * m, :, p]
-                if out is None:
-                    out = term_s * term_w
-                else:
-                    out.addcmul_(term_s, term_w)
-    # (B, M, D, Q) -> (B, Q, M·D), heads concatenated (head-major) as the reference
-    return out.permute(0, 3, 1, 2).reshape(bs, num_query, num_heads * head_dims)
-
-
 def _check_shapes(shapes, num_value: int, num_levels: int) -> None:
     if len(shapes) != num_levels:
         raise ValueError(f'spatial_shapes has {len(shapes)} levels, sampling_locations '
@@ -207,7 +154,8 @@ def pixel_table(value: torch.Tensor, shapes: List[Tuple[int, int]],
 
 def gather_pixels(value: Union[torch.Tensor, PixelTable], shapes: List[Tuple[int, int]],
                   pix_x: torch.Tensor, pix_y: torch.Tensor,
-                  attention_weights: torch.Tensor) -> torch.Tensor:
+                  attention_weights: torch.Tensor,
+                  batch_index: Optional[torch.Tensor] = None) -> torch.Tensor:
     """The core of :func:`ms_deform_attn_gather` on continuous pixel coordinates.
 
     Args:
@@ -217,11 +165,15 @@ def gather_pixels(value: Union[torch.Tensor, PixelTable], shapes: List[Tuple[int
         pix_x, pix_y (Tensor): (B, Q, M, L, P) pixel coordinates, pixel centres at integers
             (``x W_l - 0.5`` of a normalised x); overwritten when they need no gradient.
         attention_weights (Tensor): (B, Q, M, L, P).
+        batch_index (Tensor, optional): (B, Q) integer, the batch element of ``value`` each
+            query reads (``value`` then has any batch size B_v; the packed camera plan of
+            :class:`tgrip.models.bev_encoders.SpatialCrossAttention`). Default: query batch b
+            reads value batch b.
 
     Returns:
         Tensor: (B, Q, M*D).
     """
-    _, num_query, _, num_levels, num_points = pix_x.shape
+    num_bags, num_query, _, num_levels, num_points = pix_x.shape
     if isinstance(value, PixelTable):
         tab = value
         if tab.shapes != list(shapes):
@@ -245,8 +197,12 @@ def gather_pixels(value: Union[torch.Tensor, PixelTable], shapes: List[Tuple[int
     # M + m: the constant part per (b, m, l), shape (B, 1, M, L, 1)
     offset = torch.tensor([s + w + 4 for s, (_, w) in zip(starts, shapes)], dtype=idt,
                           device=device).view(1, 1, 1, -1, 1)
-    const = ((torch.arange(bs, dtype=idt, device=device).view(-1, 1, 1, 1, 1) * total + offset)
-             * m + torch.arange(m, dtype=idt, device=device).view(1, 1, -1, 1, 1))
+    if batch_index is None:
+        batch = torch.arange(bs, dtype=idt, device=device).view(-1, 1, 1, 1, 1)
+    else:
+        batch = batch_index.to(idt)[:, :, None, None, None]
+    const = (batch * total + offset) * m + torch.arange(m, dtype=idt,
+                                                        device=device).view(1, 1, -1, 1, 1)
     attn = attention_weights.to(dtype)
     grad = torch.is_grad_enabled() and (table.requires_grad or pix_x.requires_grad or
                                         pix_y.requires_grad or attn.requires_grad)
@@ -262,8 +218,9 @@ def gather_pixels(value: Union[torch.Tensor, PixelTable], shapes: List[Tuple[int
     x0, y0 = px.floor(), py.floor()
     fx, fy = px - x0, py - y0
     # bags of (b, q, m): 4 corners x L x P taps; weights / rows (B, Q, M, 4, L, P)
-    wts = attn.new_empty(bs, num_query, m, 4, num_levels, num_points)
-    idx = torch.empty(bs, num_query, m, 4, num_levels, num_points, dtype=idt, device=device)
+    wts = attn.new_empty(num_bags, num_query, m, 4, num_levels, num_points)
+    idx = torch.empty(num_bags, num_query, m, 4, num_levels, num_points, dtype=idt,
+                      device=device)
     lower = attn * fy  # attention x row weight of the y0 + 1 corners
     upper = attn - lower  # ... of the y0 corners
     for corner, row in ((0, upper), (2, lower)):
@@ -281,7 +238,7 @@ def gather_pixels(value: Union[torch.Tensor, PixelTable], shapes: List[Tuple[int
     torch.add(idx[:, :, :, 2], m, out=idx[:, :, :, 3])
     taps = 4 * num_levels * num_points
     out = weighted_row_sum(table, idx.view(-1, taps), wts.view(-1, taps))
-    return out.view(bs, num_query, m * head_dims)
+    return out.view(num_bags, num_query, m * head_dims)
 
 
 def ms_deform_attn_gather(value: torch.Tensor, spatial_shapes: SpatialShapes,
@@ -400,9 +357,9 @@ class MSDeformAttn(nn.Module):
         im2col_step (int): forwarded to mmcv's kernel when it is used.
         sampling (str): ``'gather'`` (default): the weighted-gather path on CPU
             (:func:`gather_pixels`; mmcv's kernel on CUDA when installed); ``'grid_sample'``:
-            always the per-level ``F.grid_sample`` reference (:func:`ms_deform_attn_pytorch`),
-            whose ops all have standard ONNX equivalents (``GridSample``, opset >= 16), for
-            exported graphs (``tools/deployment/export_onnx.py``). Same result to float rounding.
+            always the point-major ``F.grid_sample`` form (:func:`ms_deform_attn_grid`), whose
+            ops all have standard ONNX equivalents (``GridSample``, opset >= 16), for exported
+            graphs (``tools/deployment/export_onnx.py``). Same result to float rounding.
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_levels: int = 1,
@@ -580,7 +537,7 @@ class MSDeformAttn(nn.Module):
                 None, None, None, :, None]
             locations = reference_points[:, :, None, :, None, :].to(loc_dtype) + offsets
             if self.sampling_mode == 'grid_sample':
-                out = ms_deform_attn_pytorch(v, spatial_shapes, locations, weights)
+                out = ms_deform_attn_grid(v, spatial_shapes, locations, weights)
             else:
                 out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
         if self.output_proj is not None:

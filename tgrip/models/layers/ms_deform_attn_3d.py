@@ -13,8 +13,8 @@ import torch
 from tgrip.registry import MODELS
 
 from .ms_deform_attn import (MSDeformAttn, SpatialShapes, _level_sizes, _shape_list,
-                             head_directions, ms_deform_attn, ms_deform_attn_pytorch,
-                             use_gather_path)
+                             gather_pixels, head_directions, ms_deform_attn, use_gather_path)
+from .ms_deform_attn_grid import ms_deform_attn_grid
 
 __all__ = ['MSDeformAttn3D']
 
@@ -94,18 +94,22 @@ class MSDeformAttn3D(MSDeformAttn):
 
     def forward(self, query: torch.Tensor, reference_points: torch.Tensor, value: torch.Tensor,
                 spatial_shapes: SpatialShapes, point_mask: Optional[torch.Tensor] = None,
-                value_padding_mask: Optional[torch.Tensor] = None) -> torch.Tensor:
+                value_padding_mask: Optional[torch.Tensor] = None,
+                camera_index: Optional[torch.Tensor] = None) -> torch.Tensor:
         """
         Args:
             query (Tensor): (B', Q, C) (B' is typically B * N cameras).
             reference_points (Tensor): (B', Q, Z, 2) normalised image ``(x, y)`` of each anchor,
                 shared by all levels (normalised coordinates do not depend on the stride).
-            value (Tensor): (B', S, C) flattened image features of the L levels.
+            value (Tensor): (B', S, C) flattened image features of the L levels; with
+                ``camera_index``: (B', N, S, C), the features of N cameras.
             spatial_shapes (Tensor | sequence): (L, 2) ``(H_l, W_l)``.
             point_mask (Tensor, optional): (B', Q, Z) bool, True = anchor projects into the
                 image; used when ``mask_invalid_points``. A query without any valid anchor gets
                 uniform weights (its output is meant to be discarded by the caller).
             value_padding_mask (Tensor, optional): (B', S) bool.
+            camera_index (Tensor, optional): (B', Q) integer, the camera whose features each
+                query reads (the packed camera plan of the spatial cross-attention).
 
         Returns:
             Tensor: (B', Q, C).
@@ -115,6 +119,9 @@ class MSDeformAttn3D(MSDeformAttn):
         if reference_points.shape[-2] != z:
             raise ValueError(f'reference_points has {reference_points.shape[-2]} anchors, '
                              f'expected num_z_anchors={z}')
+        if camera_index is not None:
+            return self._forward_cameras(query, reference_points, value, spatial_shapes,
+                                         point_mask, camera_index)
         v = self.project_value(value, value_padding_mask)
         if self.sampling_mode == 'gather' and use_gather_path(v):
             out = self.gather(query, reference_points, v, _shape_list(spatial_shapes),
@@ -128,9 +135,34 @@ class MSDeformAttn3D(MSDeformAttn):
             ref = reference_points[:, :, None, None, :, None, :].to(loc_dtype)
             locations = (ref + offsets / norm).view(bs, num_query, m, lv, z * k, 2)
             if self.sampling_mode == 'grid_sample':
-                out = ms_deform_attn_pytorch(v, spatial_shapes, locations, weights)
+                out = ms_deform_attn_grid(v, spatial_shapes, locations, weights)
             else:
                 out = ms_deform_attn(v, spatial_shapes, locations, weights, self.im2col_step)
+        if self.output_proj is not None:
+            out = self.output_proj(out)
+        return out
+
+    def _forward_cameras(self, query: torch.Tensor, reference_points: torch.Tensor,
+                         value: torch.Tensor, spatial_shapes: SpatialShapes,
+                         point_mask: Optional[torch.Tensor],
+                         camera_index: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` where query q of batch b reads camera ``camera_index[b, q]`` of
+        ``value`` (B', N, S, C); the gather reads the camera's rows of one table, the
+        grid_sample form a stack of the N maps (:func:`ms_deform_attn_grid`)."""
+        bs, num_query, _ = query.shape
+        num_cams, num_value = value.shape[1:3]
+        shapes = _shape_list(spatial_shapes)
+        v = self.project_value(value.flatten(0, 1))  # (B' N, S, M, D)
+        mask = point_mask if self.mask_invalid_points else None
+        weights, pix_x, pix_y = self.sampling(query, reference_points, shapes, mask)
+        if self.sampling_mode == 'gather':
+            batch = camera_index + torch.arange(bs, device=query.device)[:, None] * num_cams
+            out = gather_pixels(v, shapes, pix_x, pix_y, weights, batch_index=batch)
+        else:
+            size_x, size_y = _level_sizes(shapes, pix_x.dtype, query.device)
+            locations = torch.stack([(pix_x + 0.5) / size_x, (pix_y + 0.5) / size_y], -1)
+            out = ms_deform_attn_grid(v.view(bs, num_cams, num_value, *v.shape[2:]), shapes,
+                                      locations, weights, camera_index=camera_index)
         if self.output_proj is not None:
             out = self.output_proj(out)
         return out

@@ -8,7 +8,9 @@ import time
 
 __all__ = ['bench_backends', 'BENCH_BACKENDS']
 
-BENCH_BACKENDS = ('torch', 'onnxruntime', 'openvino')
+BENCH_BACKENDS = ('torch', 'torch-rewrites', 'onnxruntime', 'openvino')
+# 'torch-rewrites': eager PyTorch with the CPU inference rewrites of test_cfg
+EAGER_REWRITES = dict(winograd=True, fold_bn=True, fast_gelu=True)
 MODES = ('network', 'streaming')
 
 
@@ -51,11 +53,13 @@ def _row(config, cfg_options, backend, mode, ckpt, graph_dirs, warmup, repeats, 
     from tgrip.utils.config_loading import load_config
     torch.set_num_threads(threads)
     cfg = load_config(config, cfg_options)
+    if backend == 'torch-rewrites':
+        cfg.model.test_cfg = dict(cfg.model.get('test_cfg') or {}, **EAGER_REWRITES)
     model = init_model(cfg, ckpt, 'cpu')
     inputs, source = _preprocessed(cfg, model)
     imgs = inputs['imgs']
     img_shape = tuple(imgs.shape[-2:])
-    if backend == 'torch':
+    if backend.startswith('torch'):
         features = model.extract_img_feats
 
         def rest(levels):
@@ -79,7 +83,7 @@ def _row(config, cfg_options, backend, mode, ckpt, graph_dirs, warmup, repeats, 
             step = network
         elif frames is not None:  # StreamingPredictor on the test scene's real frames
             from tgrip.apis import StreamingPredictor
-            predictor = StreamingPredictor(model, backend=None if backend == 'torch'
+            predictor = StreamingPredictor(model, backend=None if backend.startswith('torch')
                                            else runtime)
             source = f'StreamingPredictor on {len(frames)} frames of the test split'
             for info in frames[:predictor.num_frames - 1]:  # fill the window (untimed)
@@ -145,7 +149,7 @@ def bench_backends(config: str, backends=BENCH_BACKENDS, warmup: int = 1, repeat
         ckpt = osp.join(tmp, 'weights.pth')
         torch.save(dict(state_dict=model.state_dict()), ckpt)
         graph_dirs = {}
-        if any(b != 'torch' for b in backends):
+        if any(not b.startswith('torch') for b in backends):
             for split, mode in (('full', 'network'), ('streaming', 'streaming')):
                 if mode in modes:
                     graph_dirs[split] = osp.join(tmp, split)
