@@ -93,7 +93,8 @@ def parse_args(argv=None):
                         help='--model: also time a copy with all CPU inference rewrites '
                         '(model.test_cfg winograd, fold_bn and fast_gelu = True), interleaved')
     parser.add_argument('--backends', nargs='+', default=None,
-                        choices=['torch', 'torch-rewrites', 'onnxruntime', 'openvino'],
+                        choices=['torch', 'torch-rewrites', 'onnxruntime', 'openvino',
+                                 'openvino-bf16'],
                         help='--model: full-window and streaming latency and peak RSS per '
                         'backend (exported ONNX graphs on ONNX Runtime / OpenVINO; '
                         'torch-rewrites: eager with the test_cfg CPU rewrites winograd, fold_bn, '

@@ -48,7 +48,7 @@ def parse_args(argv=None):
     parser.add_argument('--no-gif', action='store_true')
     parser.add_argument('--device', default='cpu')
     parser.add_argument('--backend', default='torch',
-                        choices=['torch', 'onnxruntime', 'openvino'],
+                        choices=['torch', 'onnxruntime', 'openvino', 'openvino-bf16'],
                         help='run the network on PyTorch or on its exported streaming graphs')
     parser.add_argument('--graph-dir', help='with --backend: a folder of streaming graphs of '
                         'this checkpoint; default: export to a temporary folder')

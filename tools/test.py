@@ -35,7 +35,7 @@ def parse_args(argv=None):
     parser.add_argument('--launcher', choices=['none', 'pytorch', 'slurm', 'mpi'],
                         default='none', help='job launcher')
     parser.add_argument('--backend', default='torch',
-                        choices=['torch', 'onnxruntime', 'openvino'],
+                        choices=['torch', 'onnxruntime', 'openvino', 'openvino-bf16'],
                         help='run the network on PyTorch or on its exported ONNX graph')
     parser.add_argument('--graph-dir', help='with --backend: a folder of exported graphs of '
                         'this checkpoint (tools/deployment/export_onnx.py); default: export to '

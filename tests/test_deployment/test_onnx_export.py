@@ -227,3 +227,32 @@ def test_export_tool_dense_camera_plan(demo, tmp_path):
     assert 'TopK' not in ops and 'GridSample' in ops
     errors = rel_err(build_backend('onnxruntime', str(out), 1)(demo['inputs']), demo['ref'])
     assert max(errors.values()) <= TOL, errors
+
+
+def test_openvino_bf16_backend(demo):
+    """--backend openvino-bf16: OpenVINO's bf16 inference precision (f32 on CPUs without native
+    bf16): the eager outputs to bf16 accuracy (on the random demo weights about 0.2 of each
+    output's std at most, 0.02 on average); an unknown precision is refused."""
+    from tgrip.apis import OpenVINOBackend
+    runtime = build_backend('openvino-bf16', demo['dirs']['full'], 1)
+    assert runtime.precision == 'bf16'
+    out = runtime(demo['inputs'])
+    for k, ref in demo['ref'].items():
+        diff = (out[k] - ref).abs() / ref.std()
+        assert float(diff.max()) <= 0.5 and float(diff.mean()) <= 0.05, k
+    with pytest.raises(BackendError, match='precision'):
+        OpenVINOBackend(demo['dirs']['full'], 1, precision='f16')
+
+
+def test_openvino_precision_tool(demo, tmp_path):
+    """tools/analysis_tools/openvino_precision.py on the demo's streaming graphs: both
+    precisions timed per graph, the bf16 error per output, the JSON written."""
+    out = tmp_path / 'precision.json'
+    result = load_tool('analysis_tools/openvino_precision').main(
+        [demo['dirs']['streaming'], '--rounds', '1', '--out', str(out)])
+    assert json.load(open(out)) == json.loads(json.dumps(result))
+    for backend in ('openvino', 'openvino-bf16'):
+        assert set(result['median_s'][backend]) == {'image_encoder', 'bev'}
+        assert all(t > 0 for t in result['median_s'][backend].values())
+    assert set(result['bf16_vs_f32']) == set(demo['ref'])
+    assert all(e['mean'] <= 0.05 for e in result['bf16_vs_f32'].values())

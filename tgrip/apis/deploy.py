@@ -83,7 +83,7 @@ def load_runtime_backend(model, backend: str, graph_dir: Optional[str] = None,
 
     Args:
         model (TGRIP): loaded weights (the graphs are exported from them).
-        backend (str): ``'onnxruntime'`` or ``'openvino'``.
+        backend (str): ``'onnxruntime'``, ``'openvino'`` or ``'openvino-bf16'``.
         graph_dir (str, optional): a folder that already holds an export is used as it is
             (the caller vouches that it holds these weights); an empty or new one receives the
             export; None = a temporary folder that lives as long as the backend.

@@ -1,4 +1,4 @@
-"""What the dense camera plan of exported graphs costs against the sparse (data-dependent) one.
+"""What the static camera plans of exported graphs cost against the sparse (data-dependent) one.
 
     python tools/analysis_tools/sca_plan_cost.py [--ranges long short] [--img 448 800]
         [--repeats 3] [--out FILE.json]
@@ -6,10 +6,12 @@
 Geometry: the real nuScenes rig (tgrip.datasets.synthetic.rig: log n015, 6 cameras) with the
 images resized by 0.5 and cut to --img from the top (the paper's 1600x900 -> 448x800), the ego
 at rest (the present frame). Per range: the queries each camera sees, the sparse plan's padded
-size K_max, the ratio of query rows dense / sparse (N Q against N K_max), and the time of one
-spatial cross-attention (paper sizes: C = 128, 4 heads, 8 anchors, one level of stride 8) with
-``plan_mode='sparse'`` (gather sampling, the eager default) and ``'dense'`` (with gather and with
-grid_sample sampling, the exported form), median of --repeats after one warm-up, 1 thread.
+size K_max, the visible (camera, query) pairs and the packed plan's slots (1.5 Q), the query
+rows of each plan (sparse N K_max, packed 1.5 Q, dense N Q), and the time of one spatial
+cross-attention (paper sizes: C = 128, 4 heads, 8 anchors, one level of stride 8) with
+``plan_mode='sparse'`` (gather sampling, the eager default), ``'packed'`` and ``'dense'`` (each
+with gather and with grid_sample sampling, the exported form), median of --repeats after one
+warm-up, 1 thread, and each form's max |diff| / std against the first.
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
@@ -67,13 +69,19 @@ def main(argv=None):
         visible = mask.any(-1)[0].sum(-1)  # queries per camera
         num_query = mask.shape[2]
         k_max = int(visible.max())
+        pairs = int(visible.sum())
+        slots = SpatialCrossAttention(plan_mode='packed').max_pairs(6, num_query)
         row = dict(range=name, queries=num_query, visible_per_camera=visible.tolist(),
-                   k_max=k_max, dense_over_sparse_rows=num_query / k_max)
+                   k_max=k_max, pairs=pairs, packed_slots=slots,
+                   rows=dict(sparse=6 * k_max, packed=slots, dense=6 * num_query),
+                   dense_over_sparse_rows=num_query / k_max)
         gen = torch.Generator().manual_seed(0)
         feat_h, feat_w = img_h // 8, img_w // 8
         value = torch.randn(1, 6, feat_h * feat_w, 128, generator=gen)
         query = torch.randn(1, num_query, 128, generator=gen)
         for label, plan, sampling in (('sparse_gather', 'sparse', 'gather'),
+                                      ('packed_gather', 'packed', 'gather'),
+                                      ('packed_grid_sample', 'packed', 'grid_sample'),
                                       ('dense_gather', 'dense', 'gather'),
                                       ('dense_grid_sample', 'dense', 'grid_sample')):
             torch.manual_seed(1)

@@ -8,7 +8,7 @@ import time
 
 __all__ = ['bench_backends', 'BENCH_BACKENDS']
 
-BENCH_BACKENDS = ('torch', 'torch-rewrites', 'onnxruntime', 'openvino')
+BENCH_BACKENDS = ('torch', 'torch-rewrites', 'onnxruntime', 'openvino', 'openvino-bf16')
 # 'torch-rewrites': eager PyTorch with the CPU inference rewrites of test_cfg
 EAGER_REWRITES = dict(winograd=True, fold_bn=True, fast_gelu=True)
 MODES = ('network', 'streaming')
