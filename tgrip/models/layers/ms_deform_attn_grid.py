@@ -6,8 +6,8 @@ OpenVINO, whose ``GridSample`` and elementwise kernels then run on contiguous pl
 
 - the grid is point-major, (B M, P, Q, 2), so the samples of point p form one contiguous
   (D, Q) plane and the attention-weighted sum is P multiply-adds of planes instead of a
-  (D, Q, P) product reduced over its last, short axis (a ``ReduceSum`` that took a quarter of
-  the exported BEV graph's time in OpenVINO);
+  (D, Q, P) product reduced over its last, short axis (a ``ReduceSum`` the runtimes run
+  slowly);
 - ``camera_index``: each query may read its own value map out of N (the packed camera plan of
   :class:`tgrip.models.bev_encoders.SpatialCrossAttention`). The N maps of a level are stacked
   into one tall map, with a zero row above each map and below the last, and a query's y pixel
