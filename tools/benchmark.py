@@ -83,9 +83,10 @@ def parse_args(argv=None):
     parser.add_argument('--compile', action='store_true',
                         help='--model: also time the torch.compile path (compile time is '
                         'spent in the warm-up passes)')
-    parser.add_argument('--reference-attention', action='store_true',
-                        help='--model: also time the per-level reference deformable attention '
-                        '(the fast path\'s baseline), interleaved')
+    parser.add_argument('--grid-sample-attention', action='store_true',
+                        help='--model: also time a copy whose deformable attentions sample with '
+                        'grid_sample (the exported graphs\' form) instead of the gather, '
+                        'interleaved')
     parser.add_argument('--winograd', action='store_true',
                         help='--model: also time a copy whose 3x3 convolutions run NNPACK\'s '
                         'Winograd kernels (model.test_cfg.winograd=True), interleaved')
@@ -145,7 +146,7 @@ def main(argv=None):
         rows += bench_model(args.model, args.batch_sizes, args.precisions, args.warmup,
                             args.repeats, args.cfg_options, args.device,
                             streaming=not args.no_streaming, compiled=args.compile,
-                            modes=args.modes, reference=args.reference_attention,
+                            modes=args.modes, reference=args.grid_sample_attention,
                             winograd=args.winograd, fast_cpu=args.fast_cpu)
         if args.train_step:
             rows += bench_train_step(args.model, args.cfg_options, args.device)

@@ -1,7 +1,7 @@
 """Multi-scale deformable attention: the pure-PyTorch core against a slow hand-written loop
 (bilinear interpolation per sample point), gradients, and the MSDeformAttn / MSDeformAttn3D
 modules."""
-import contextlib
+import copy
 import importlib
 import math
 
@@ -321,12 +321,19 @@ def test_gather_path_equals_reference(shapes):
                                rtol=1e-5, atol=1e-5)
 
 
+def _grid_sample_twin(mod):
+    """``mod`` rebuilt with sampling='grid_sample' and the same weights and dtype."""
+    twin = copy.deepcopy(mod)
+    twin.sampling_mode = 'grid_sample'  # what the constructor argument sets; same parameters
+    return twin
+
+
 @pytest.mark.parametrize('shapes,ref_levels', [([(6, 8), (6, 8)], False),
                                                ([(6, 8), (3, 5)], True)])
 def test_modules_gather_path_equal_reference(shapes, ref_levels):
     """MSDeformAttn / MSDeformAttn3D compute pixel coordinates straight from their offsets on
-    the gather path; outputs and parameter gradients equal the reference (normalised locations
-    -> per-level grid_sample) inside reference_attention(), in float64."""
+    the gather path; outputs and parameter gradients equal the same weights with
+    sampling='grid_sample' (normalised locations -> grid_sample), in float64."""
     gen = torch.Generator().manual_seed(5)
     num_value = sum(h * w for h, w in shapes)
     attn2d = MSDeformAttn(embed_dims=8, num_heads=2, num_levels=len(shapes), num_points=3)
@@ -343,16 +350,16 @@ def test_modules_gather_path_equal_reference(shapes, ref_levels):
                        dtype=torch.float64)
     ref3d = torch.rand(2, 7, 3, 2, generator=gen, dtype=torch.float64) * 1.2 - 0.1
     mask = torch.rand(2, 7, 3, generator=gen) > 0.3
-    calls = [(attn2d, lambda: attn2d(query, ref2d, value, shapes)),
-             (attn3d, lambda: attn3d(query, ref3d, value, shapes, point_mask=mask))]
+    twins = {attn2d: _grid_sample_twin(attn2d), attn3d: _grid_sample_twin(attn3d)}
+    calls = [(attn2d, lambda m: m(query, ref2d, value, shapes)),
+             (attn3d, lambda m: m(query, ref3d, value, shapes, point_mask=mask))]
     for mod, call in calls:
         results = []
-        for ctx in (contextlib.nullcontext, msda_mod.reference_attention):
-            mod.zero_grad()
-            with ctx():
-                out = call()
+        for form in (mod, twins[mod]):
+            form.zero_grad()
+            out = call(form)
             out.square().sum().backward()
-            results.append((out.detach(), [p.grad.clone() for p in mod.parameters()]))
+            results.append((out.detach(), [p.grad.clone() for p in form.parameters()]))
         (out, grads), (ref_out, ref_grads) = results
         torch.testing.assert_close(out, ref_out, rtol=1e-10, atol=1e-10)
         for g, rg in zip(grads, ref_grads):
@@ -386,8 +393,10 @@ def test_inference_gather_in_query_chunks_equals_one_pass(dtype):
              (attn3d, lambda: attn3d(query, ref3d, value, shapes, point_mask=mask))]
     for mod, call in calls:
         one_pass = call().detach()  # autograd on: one pass
-        with msda_mod.reference_attention():
-            reference = call().detach()
+        twin = _grid_sample_twin(mod)
+        with torch.no_grad():
+            reference = (twin(query, ref2d, value, shapes) if mod is attn2d else
+                         twin(query, ref3d, value, shapes, point_mask=mask))
         per_query = 2 * mod.num_heads * mod.num_levels * mod.num_points
         chunks = []
         for step in (1, 5, 23):

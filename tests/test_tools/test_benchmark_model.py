@@ -100,3 +100,18 @@ def test_contention_rows_measure_each_setting_in_its_own_process():
     assert row['setting'].startswith('1 thread') and row['malloc_tuned'] is False
     with pytest.raises(ValueError, match='unknown thread settings'):
         bench_contention(config, settings=['8 threads'])
+
+
+def test_grid_sample_attention_rows_time_a_rebuilt_copy_and_report_its_error(tmp_path):
+    """--grid-sample-attention: a copy built with sampling='grid_sample' (the exported graphs'
+    form, same weights) is timed beside the eager gather, with its output error."""
+    rows = load_tool('benchmark').main([
+        '--model', DEMO_TGRIP, '--modes', 'network', '--grid-sample-attention', '--repeats', '1',
+        '--warmup', '0', '--threads', '1', '--cfg-options',
+        f'test_dataloader.dataset.data_root={tmp_path}/'])
+    timed = [r['variant'] for r in rows if r['mode'] == 'network']
+    assert timed == ['eager', 'grid_sample attention']
+    errors = [r for r in rows if r.get('variant') == 'grid_sample attention'][0][
+        'max_diff_over_std']
+    assert set(errors) >= {'segmentation', 'flow', 'centerness'}
+    assert all(0 < e < 1e-4 for e in errors.values()), errors  # another kernel, float rounding

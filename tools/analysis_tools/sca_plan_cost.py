@@ -11,11 +11,14 @@ rows of each plan (sparse N K_max, packed 1.5 Q, dense N Q), and the time of one
 cross-attention (paper sizes: C = 128, 4 heads, 8 anchors, one level of stride 8) with
 ``plan_mode='sparse'`` (gather sampling, the eager default), ``'packed'`` and ``'dense'`` (each
 with gather and with grid_sample sampling, the exported form), median of --repeats after one
-warm-up, 1 thread, and each form's max |diff| / std against the first.
+warm-up, 1 thread, and each form's max |diff| / std against the first. Also the range of the
+pairs / Q over past-frame poses (the present grid seen from an ego displaced by -20 .. +10 m and
+turned by 0 or 0.5 rad): what the packed plan's bound (``packed_pairs``) must cover.
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -71,7 +74,18 @@ def main(argv=None):
         k_max = int(visible.max())
         pairs = int(visible.sum())
         slots = SpatialCrossAttention(plan_mode='packed').max_pairs(6, num_query)
+        ratios = []
+        for dx in (-20.0, -15.0, -10.0, -5.0, 0.0, 5.0, 10.0):
+            for yaw in (0.0, 0.5):
+                pose = torch.eye(4)
+                pose[:2, :2] = torch.tensor([[math.cos(yaw), -math.sin(yaw)],
+                                             [math.sin(yaw), math.cos(yaw)]])
+                pose[0, 3] = dx
+                _, moved = enc.project_pillars(cam2img, cam2ego, pose[None, None], None,
+                                               (img_h, img_w))
+                ratios.append(int(SpatialCrossAttention.pair_counts(moved[:, 0])) / num_query)
         row = dict(range=name, queries=num_query, visible_per_camera=visible.tolist(),
+                   pairs_over_queries_moved=[min(ratios), max(ratios)],
                    k_max=k_max, pairs=pairs, packed_slots=slots,
                    rows=dict(sparse=6 * k_max, packed=slots, dense=6 * num_query),
                    dense_over_sparse_rows=num_query / k_max)

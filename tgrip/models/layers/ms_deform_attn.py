@@ -30,14 +30,13 @@ from .weighted_row_sum import weighted_row_sum
 
 __all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch',
            'ms_deform_attn_gather', 'gather_pixels', 'pixel_table', 'PixelTable',
-           'use_gather_path', 'reference_attention', 'MSDeformAttn', 'SAMPLING_MODES']
+           'use_gather_path', 'MSDeformAttn', 'SAMPLING_MODES']
 
 SpatialShapes = Union[torch.Tensor, Sequence[Sequence[int]]]
 # how MSDeformAttn samples: the fast CPU gather, or grid_sample only (exportable to ONNX)
 SAMPLING_MODES = ('gather', 'grid_sample')
 
 _MMCV_FUNCTION = None  # resolved lazily: None = not tried yet, False = unavailable
-_USE_REFERENCE = False  # True inside ``reference_attention()``: the per-level reference path
 
 
 def _mmcv_function():
@@ -271,26 +270,8 @@ def ms_deform_attn_gather(value: torch.Tensor, spatial_shapes: SpatialShapes,
 
 def use_gather_path(value: torch.Tensor) -> bool:
     """Whether :func:`ms_deform_attn` takes the weighted-gather path for this value tensor
-    (not inside :class:`reference_attention`, and not where mmcv's compiled kernel runs)."""
-    if _USE_REFERENCE:
-        return False
+    (everywhere but where mmcv's compiled kernel runs)."""
     return not (value.is_cuda and _mmcv_function() is not None)
-
-
-class reference_attention:  # noqa: N801 (used as a context manager, like torch.no_grad)
-    """Within this context :func:`ms_deform_attn` runs the per-level reference
-    implementation (:func:`ms_deform_attn_pytorch`) instead of :func:`ms_deform_attn_gather`:
-    for checking the fast path and for bit-for-bit comparisons with older results."""
-
-    def __enter__(self):
-        global _USE_REFERENCE
-        self._prev, _USE_REFERENCE = _USE_REFERENCE, True
-        return self
-
-    def __exit__(self, *exc):
-        global _USE_REFERENCE
-        _USE_REFERENCE = self._prev
-        return False
 
 
 def ms_deform_attn(value: torch.Tensor, spatial_shapes: SpatialShapes,
@@ -300,8 +281,8 @@ def ms_deform_attn(value: torch.Tensor, spatial_shapes: SpatialShapes,
 
     Uses mmcv's compiled CUDA kernel when full mmcv is importable and ``value`` is a CUDA
     tensor (``im2col_step`` is only used there); otherwise the pure-PyTorch weighted gather
-    (:func:`ms_deform_attn_gather`; :func:`ms_deform_attn_pytorch` inside
-    :class:`reference_attention`).
+    (:func:`ms_deform_attn_gather`). The reference and the exported form are chosen by
+    :class:`MSDeformAttn`'s ``sampling`` argument, not here.
 
     Returns:
         Tensor: (B, Q, M*D).
@@ -317,9 +298,6 @@ def ms_deform_attn(value: torch.Tensor, spatial_shapes: SpatialShapes,
             return fn.apply(value.to(dtype).contiguous(), shapes_t, level_start,
                             sampling_locations.to(dtype).contiguous(),
                             attention_weights.to(dtype).contiguous(), im2col_step)
-    if _USE_REFERENCE:
-        return ms_deform_attn_pytorch(value, spatial_shapes, sampling_locations,
-                                      attention_weights)
     return ms_deform_attn_gather(value, spatial_shapes, sampling_locations, attention_weights)
 
 

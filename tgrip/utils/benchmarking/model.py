@@ -131,6 +131,23 @@ def streaming_step(model, inputs):
     return step
 
 
+def grid_sample_twin(cfg, model):
+    """A copy of ``model`` (built from ``cfg.model``) whose deformable attentions sample with
+    ``sampling='grid_sample'`` (the formulation of exported graphs) instead of the gather;
+    the same weights, the same device, eval mode."""
+    from tgrip.registry import MODELS
+    model_cfg = copy.deepcopy(dict(cfg.model))
+    enc = dict(model_cfg['bev_encoder'])
+    layer = dict(enc.get('layer_cfg') or {})
+    for key in ('self_attn_cfg', 'cross_attn_cfg'):
+        layer[key] = dict(layer.get(key) or {}, sampling='grid_sample')
+    enc['layer_cfg'] = layer
+    model_cfg['bev_encoder'] = enc
+    twin = MODELS.build(model_cfg)
+    twin.load_state_dict(model.state_dict())
+    return twin.to(next(model.parameters()).device).eval()
+
+
 def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
                 cfg_options=None, device=None, streaming: bool = True,
                 compiled: bool = False, modes=None, reference: bool = False,
@@ -143,8 +160,8 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     machine's load affects all modes alike; peak memory comes from each mode's first warm-up
     pass, run alone. ``compiled`` adds the same rows with :func:`compile_model` applied;
     ``modes`` (e.g. ``('network', 'streaming')``) keeps only those timed modes; ``reference``
-    adds the rows of the same model with the per-level reference deformable attention
-    (:func:`tgrip.models.layers.ms_deform_attn.reference_attention`); ``winograd`` adds the rows
+    adds the rows of a copy whose deformable attentions sample with ``grid_sample``
+    (:func:`grid_sample_twin`, the exported graphs' formulation); ``winograd`` adds the rows
     of a copy with its 3x3 convolutions on NNPACK's Winograd kernels
     (:func:`tgrip.models.layers.use_winograd_convs`, what ``test_cfg.winograd=True`` does);
     ``fast_cpu`` those of a copy with all three CPU inference rewrites (``test_cfg`` winograd,
@@ -181,11 +198,11 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
             acc.synchronize(dev)
 
     selected = set(modes or ())
-    from tgrip.models.layers.ms_deform_attn import reference_attention
     # (name, network, context of its calls); all variants' passes are interleaved
     variants = [('eager', model, contextlib.nullcontext)]
     if reference:
-        variants.append(('reference attention', model, reference_attention))
+        variants.append(('grid_sample attention', grid_sample_twin(cfg, model),
+                         contextlib.nullcontext))
     if winograd:
         from tgrip.models.layers import use_winograd_convs
         fast = copy.deepcopy(model)
