@@ -28,6 +28,8 @@ from typing import Dict, Iterable, List, Optional, Sequence
 
 import numpy as np
 
+from tgrip.utils.atomic_write import atomic_write
+
 from .semantic_cache import (DATA_FILES, FORMAT, MANIFEST, SemanticCacheError,
                              TeacherMismatchError, read_manifest)
 
@@ -46,19 +48,8 @@ def file_sha256(path: str, chunk: int = 1 << 22) -> str:
 
 
 def _atomic(path: str, write) -> None:
-    """Call ``write(file)`` on a temporary file next to ``path``, fsync, rename onto ``path``."""
-    folder, name = osp.split(path)
-    tmp = osp.join(folder, f'{_TMP_PREFIX}{name}.{os.getpid()}')
-    try:
-        with open(tmp, 'wb') as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if osp.exists(tmp):
-            os.remove(tmp)
-        raise
+    """:func:`tgrip.utils.atomic_write.atomic_write` with the cache's temporary-file prefix."""
+    atomic_write(path, write, _TMP_PREFIX)
 
 
 def atomic_write_bytes(path: str, data: bytes) -> None:

@@ -36,7 +36,7 @@ import numpy as np
 import torch
 
 from .allowlist import Dropped, LegacyHistoryBuffer, checkpoint_globals
-from .atomic_local_backend import atomic_write_bytes
+from .atomic_write import atomic_write_bytes
 
 __all__ = [
     'safe_torch_load', 'load_weights_file', 'load_local_checkpoint', 'atomic_save_checkpoint',
@@ -232,7 +232,7 @@ def atomic_torch_save(obj: Any, filename: str) -> None:
     """``torch.save(obj, filename)`` through a temporary file and a rename."""
     buffer = io.BytesIO()
     torch.save(obj, buffer)
-    atomic_write_bytes(buffer.getvalue(), filename)
+    atomic_write_bytes(filename, buffer.getvalue())
 
 
 # -- finite values --------------------------------------------------------------------------------
