@@ -19,8 +19,8 @@ class OpenVINOBackend(RuntimeBackend):
         graph_dir, num_threads: as :class:`RuntimeBackend`.
         precision (str): the plugin's inference precision: ``'f32'`` (default; the plugin would
             otherwise pick bf16 on CPUs with AMX / AVX-512 BF16) or ``'bf16'``
-            (``--backend openvino-bf16``; outputs off by about 1e-2 of their std, see
-            docs/deployment.md; on CPUs without native bf16 the plugin keeps f32).
+            (``--backend openvino-bf16``; outputs off by up to 0.3 of their std, 0.02 - 0.04 on
+            average, see docs/deployment.md; on CPUs without native bf16 the plugin keeps f32).
     """
 
     name = 'openvino'
