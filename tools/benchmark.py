@@ -35,7 +35,7 @@ Sections (each optional, several may be given):
                       images and a 6-camera ring of the config's image size.
     --model CONFIG --backends B ...
                       full-window and streaming rows per backend side by side
-                      (tgrip.utils.benchmarking.bench_backends): each row in its own process,
+                      (tgrip.benchmarking.bench_backends): each row in its own process,
                       so its peak RSS is its own; exactly --warmup untimed passes (0 allowed).
     --metric CONFIG   post-processing (predict_instances) and BEVInstanceMetric time per window,
                       on random network outputs and random moving-box GT of the config's grid
@@ -48,10 +48,9 @@ import json
 
 from mmengine.config import DictAction
 
-from tgrip.utils.benchmarking import (THREAD_SETTINGS, bench_backends, bench_contention,
-                                      bench_data,
-                                      bench_gather_backward, bench_metric, bench_model,
-                                      bench_teacher, bench_train_step, format_table, machine)
+from tgrip.benchmarking import (THREAD_SETTINGS, bench_backends, bench_contention, bench_data,
+                                bench_gather_backward, bench_metric, bench_model, bench_teacher,
+                                bench_train_step, format_table, machine)
 
 
 def parse_args(argv=None):

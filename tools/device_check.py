@@ -55,7 +55,7 @@ def main(argv=None):
 
     from tgrip.apis import StreamingPredictor, init_model, scene_frame_infos
     from tgrip.registry import DATASETS
-    from tgrip.utils.benchmarking.model import _accelerator, default_device
+    from tgrip.benchmarking.device import _accelerator, default_device
     from tgrip.utils.config_loading import load_config
 
     dev = torch.device(args.device) if args.device else default_device()

@@ -49,7 +49,7 @@ def test_stream_tool_on_the_streaming_graphs(tmp_path, demo_dataroot, demo_expor
 
 
 def test_benchmark_backend_rows_each_in_its_own_process():
-    from tgrip.utils.benchmarking import bench_backends, format_table
+    from tgrip.benchmarking import bench_backends, format_table
     rows = bench_backends(DEMO_CFG, ('torch', 'onnxruntime'), warmup=0, repeats=1,
                           modes=('network', ))
     assert [(r['backend'], r['mode']) for r in rows] == [('torch', 'network'),
@@ -62,7 +62,7 @@ def test_benchmark_backend_rows_each_in_its_own_process():
 
 
 def test_benchmark_streaming_row_runs_the_streaming_predictor(demo_dataroot):
-    from tgrip.utils.benchmarking import bench_backends
+    from tgrip.benchmarking import bench_backends
     rows = bench_backends(DEMO_CFG, ('torch', ), warmup=0, repeats=2, modes=('streaming', ),
                           cfg_options={'test_dataloader.dataset.data_root':
                                        demo_dataroot + '/'})

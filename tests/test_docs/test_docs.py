@@ -45,7 +45,7 @@ RUN_BY_TESTS = {
     r'python tools/benchmark\.py --model configs/demo/\S+ --metric ': (
         'tests/test_tools/test_benchmark_model.py', 'test_model_and_metric_sections'),
     r'python tools/benchmark\.py --model configs/demo/\S+ --gather-backward': (
-        'tests/test_tools/test_benchmark_model.py',
+        'tests/test_benchmarking/test_bench_train_step.py',
         'test_gather_backward_rows_interleave_the_backwards'),
     r'python tools/deployment/export_onnx\.py ': (
         'tests/test_deployment/test_onnx_export.py', 'test_export_tool_cli'),

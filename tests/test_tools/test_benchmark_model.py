@@ -52,56 +52,6 @@ def test_winograd_rows_time_a_converted_copy_and_report_its_error(tmp_path, caps
     assert 'winograd' in capsys.readouterr().out
 
 
-def test_train_step_rows_with_and_without_checkpointing(tmp_path):
-    from tgrip.utils.benchmarking import bench_train_step, format_table
-    rows = bench_train_step(DEMO_TGRIP, {'test_dataloader.dataset.data_root': f'{tmp_path}/'},
-                            'cpu')
-    assert [r['with_cp'] for r in rows] == [False, True]
-    assert all(r['latency_ms'] > 0 and r['img_hw'] == (112, 200) for r in rows)
-    assert 'with_cp=True' in format_table(rows)
-
-
-def test_gather_backward_rows_interleave_the_backwards(tmp_path, monkeypatch):
-    """--gather-backward: the three variants timed in alternation; the row-sum ones really run
-    their own backward (sorted, then chunked) and the baseline F.embedding_bag's (calls
-    counted, not timed)."""
-    import tgrip.models.layers.weighted_row_sum as wrs
-    from tgrip.utils.benchmarking import bench_gather_backward, format_table
-    calls = []
-    original = wrs.WeightedRowSum.backward
-    monkeypatch.setattr(wrs.WeightedRowSum, 'backward', staticmethod(
-        lambda ctx, grad: calls.append((wrs._BUILTIN, wrs._SORTED)) or original(ctx, grad)))
-    rows = bench_gather_backward(DEMO_TGRIP, repeats=1, device='cpu', cfg_options={
-        'test_dataloader.dataset.data_root': f'{tmp_path}/'})
-    assert [r['gather'] for r in rows] == [
-        'row-sum backward (default)', 'embedding_bag backward',
-        'row-sum backward, chunked index_add_ (other devices)']
-    # our backward ran sorted and chunked, and never inside the builtin_backward context
-    assert calls and not any(builtin for builtin, _ in calls)
-    assert {sorted_path for _, sorted_path in calls} == {True, False}
-    assert wrs._SORTED and not wrs._BUILTIN  # the contexts restored the defaults
-    assert rows[1]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
-    assert 'embedding_bag backward' in format_table(rows)
-
-
-def test_contention_rows_measure_each_setting_in_its_own_process():
-    """One round, one step: the measured process runs with the setting's environment (1 thread
-    here, idle and beside the spinning process) and the row reports both times."""
-    import pytest
-
-    from tgrip.utils.benchmarking import bench_contention, format_table
-    config = osp.join(REPO_ROOT, 'tests', 'fixtures', 'tgrip_tiny_train.py')
-    (row, ) = bench_contention(config, steps=1, warmup=0, rounds=1,
-                               settings=['1-thread'])
-    assert row['threads_idle'] == row['threads_busy'] == 1
-    assert row['idle_s'] > 0 and row['busy_s'] > 0
-    assert row['busy_over_idle'] == pytest.approx(row['busy_s'] / row['idle_s'])
-    assert '| contention | tgrip_tiny_train.py |' in format_table([row])
-    assert row['setting'].startswith('1 thread') and row['malloc_tuned'] is False
-    with pytest.raises(ValueError, match='unknown thread settings'):
-        bench_contention(config, settings=['8 threads'])
-
-
 def test_grid_sample_attention_rows_time_a_rebuilt_copy_and_report_its_error(tmp_path):
     """--grid-sample-attention: a copy built with sampling='grid_sample' (the exported graphs'
     form, same weights) is timed beside the eager gather, with its output error."""

@@ -2,7 +2,9 @@
 semantic teacher, the network, the network per runtime backend (exported graphs), the
 post-processing + metric, and training beside a busy process (thread settings). Each
 ``bench_*`` returns rows (dicts) that :func:`format_table` prints; :func:`machine` names where
-they were taken."""
+they were taken. The package is the top floor of ``tgrip``: it uses the apis, the evaluation,
+the models and the teachers, and nothing in ``tgrip`` imports it (``tools/benchmark.py`` and
+``tools/device_check.py`` do)."""
 from .backends import BENCH_BACKENDS, bench_backends
 from .contention import THREAD_SETTINGS, bench_contention
 from .data import bench_data

@@ -18,7 +18,7 @@ def _peak_rss_mib() -> float:
     """This process's peak RSS: VmHWM of its own address space (ru_maxrss is not used: Linux
     carries it over from the parent across fork and exec, so a child would report the parent's
     peak whenever that was higher)."""
-    from .model import _proc_status_mib
+    from .device import _proc_status_mib
     try:
         return _proc_status_mib('VmHWM')
     except (OSError, KeyError):  # no /proc: the rusage figure
@@ -27,7 +27,7 @@ def _peak_rss_mib() -> float:
 
 def _preprocessed(cfg, model):
     """B = 1 preprocessed inputs of the test window (or synthetic ones) and their source."""
-    from .model import _model_inputs
+    from .inputs import _model_inputs
     _, batch, source = _model_inputs(cfg, 1, 'cpu')
     return model.data_preprocessor(batch, False)['inputs'], source
 

@@ -48,7 +48,7 @@ def _worker(config: str, steps: int, warmup: int, cfg_options: Optional[dict]) -
     from mmengine.registry import init_default_scope
 
     from tgrip.utils import load_config, register_all_modules
-    from .model import _model_inputs
+    from .inputs import _model_inputs
     register_all_modules(init_default_scope=False)
     cfg = load_config(config, cfg_options)
     init_default_scope(cfg.get('default_scope', 'tgrip'))
@@ -72,7 +72,7 @@ def _worker(config: str, steps: int, warmup: int, cfg_options: Optional[dict]) -
 
 
 def _measure(config, steps, warmup, cfg_options, env, busy: bool) -> dict:
-    cmd = [sys.executable, '-m', 'tgrip.utils.benchmarking.contention', config,
+    cmd = [sys.executable, '-m', 'tgrip.benchmarking.contention', config,
            '--steps', str(steps), '--warmup', str(warmup),
            '--cfg-options', json.dumps(cfg_options or {})]
     spinner = None

@@ -1,4 +1,6 @@
-"""Parameters, forward latency and peak memory of a config's network."""
+"""A config's network: parameters, inference latency and peak memory per variant (eager,
+compiled, rewritten copies), and the time and memory of one training step. Inputs come from
+:mod:`.inputs`, the device and its memory counters from :mod:`.device`."""
 import contextlib
 import copy
 import os.path as osp
@@ -7,100 +9,16 @@ import time
 
 from tgrip.utils.config_loading import load_config
 
+from .device import _accelerator, _cpu_peak_end, _cpu_peak_start, default_device
+from .inputs import _model_inputs
+
 __all__ = ['bench_model', 'bench_train_step', 'bench_gather_backward', 'streaming_step',
            'compile_model', 'default_device']
-
-
-def _model_inputs(cfg, batch_size: int, device):
-    """A preprocessed batch for the config's model: a real test window if possible."""
-    import numpy as np
-    import torch
-    from mmengine.dataset import pseudo_collate
-
-    from tgrip.registry import DATASETS, MODELS
-    source = 'synthetic'
-    batch = None
-    try:
-        dataset = DATASETS.build(cfg.test_dataloader.dataset)
-        item = dataset[0]
-        batch = pseudo_collate([item] * batch_size)
-        source = 'test window 0'
-    except Exception:  # no infos / images: synthetic inputs of the configured shapes
-        pass
-    if batch is None:
-        from tgrip.structures import BEVDataSample
-        t_in = len(cfg.get('input_frames', (-2, -1, 0)))
-        h, w = cfg.get('image_size', (448, 800))
-        n = 6
-        cam2img = np.array([[0.6 * w, 0, w / 2], [0, 0.6 * w, h / 2], [0, 0, 1]], np.float32)
-        cam2ego = np.zeros((n, 4, 4), np.float32)
-        for k in range(n):  # a ring of cameras looking outwards (x forward, z up)
-            yaw = 2 * np.pi * k / n
-            fwd = np.array([np.cos(yaw), np.sin(yaw), 0.0])
-            left = np.array([-np.sin(yaw), np.cos(yaw), 0.0])
-            rot = np.stack([-left, np.array([0, 0, -1.0]), fwd], axis=1)  # cam axes in ego
-            cam2ego[k, :3, :3], cam2ego[k, :3, 3], cam2ego[k, 3, 3] = rot, (1.0, 0, 1.6), 1
-        gen = torch.Generator().manual_seed(0)
-        inputs = dict(
-            imgs=torch.randint(0, 256, (t_in, n, 3, h, w), generator=gen, dtype=torch.uint8),
-            cam2img=torch.from_numpy(np.broadcast_to(cam2img, (t_in, n, 3, 3)).copy()),
-            cam2ego=torch.from_numpy(np.broadcast_to(cam2ego, (t_in, n, 4, 4)).copy()),
-            ego2present=torch.eye(4).repeat(t_in, 1, 1), ego_prev2cur=torch.eye(4).repeat(
-                t_in, 1, 1), bev_aug=torch.eye(4))
-        batch = pseudo_collate([dict(inputs=inputs, data_samples=BEVDataSample())] *
-                               batch_size)
-    model = MODELS.build(cfg.model)
-    return model, batch, source
-
-
-def _proc_status_mib(key: str) -> float:
-    with open('/proc/self/status') as f:
-        for line in f:
-            if line.startswith(key + ':'):
-                return float(line.split()[1]) / 1024.0  # kB
-    raise KeyError(key)
-
-
-def _cpu_peak_start():
-    """Reset the peak RSS (Linux: ``5`` into /proc/self/clear_refs resets VmHWM) and return
-    (baseline MiB, kind); falls back to ru_maxrss, which never resets (then only the first
-    measurement of a process is meaningful)."""
-    try:
-        with open('/proc/self/clear_refs', 'w') as f:
-            f.write('5')
-        return _proc_status_mib('VmRSS'), 'VmHWM'
-    except OSError:
-        import resource
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 'ru_maxrss'
-
-
-def _cpu_peak_end(kind: str) -> float:
-    if kind == 'VmHWM':
-        return _proc_status_mib('VmHWM')
-    import resource
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-def _accelerator(dev):
-    """The torch device module of a non-CPU device (``torch.<type>``: synchronize / memory
-    statistics), or None on CPU; written without naming a device type."""
-    import torch
-    return None if dev.type == 'cpu' else getattr(torch, dev.type)
-
-
-def default_device():
-    """The current accelerator if torch has one, else the CPU."""
-    import torch
-    acc = getattr(torch, 'accelerator', None)
-    if acc is not None and acc.is_available():
-        return acc.current_accelerator()
-    return torch.device('cpu')
 
 
 def compile_model(model):
     """``torch.compile`` the stages of a TGRIP (backbone, neck, BEV encoder, BEV neck, temporal
     module, head) in place, so the full window and the streaming step both use them."""
-    import torch
     for name in ('backbone', 'neck', 'bev_encoder', 'bev_neck', 'temporal', 'head'):
         module = getattr(model, name, None)
         if module is not None:

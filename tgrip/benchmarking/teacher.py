@@ -46,7 +46,7 @@ def bench_teacher(config: str, workers, crops: int, batch_size: int, repeats: in
     name = osp.basename(config)
     setting = f'{teacher_cfg.get("model_name")} / {teacher_cfg.get("pretrained")}, ' \
               f'{teacher.device.type}, batch {batch_size}'
-    from .model import _accelerator
+    from .device import _accelerator
     acc = _accelerator(teacher.device)
 
     def sync():

@@ -1,6 +1,6 @@
 """tools/benchmark.py --teacher: crops/s and bytes per embedding on the demo data."""
 from tests.fixtures.teacher_fixtures import DEMO_TEACHER_CFG, load_tool
-from tgrip.utils.benchmarking import store_bytes
+from tgrip.benchmarking import store_bytes
 
 
 def test_benchmark_teacher_section(demo_dataroot, tmp_path, capsys):

@@ -1,0 +1,39 @@
+"""tgrip.benchmarking: one training step with and without activation checkpointing, and the
+deformable attention's gather backwards timed in alternation (demo config, one round)."""
+import os.path as osp
+
+from conftest import REPO_ROOT
+
+DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
+
+
+def test_train_step_rows_with_and_without_checkpointing(tmp_path):
+    from tgrip.benchmarking import bench_train_step, format_table
+    rows = bench_train_step(DEMO_TGRIP, {'test_dataloader.dataset.data_root': f'{tmp_path}/'},
+                            'cpu')
+    assert [r['with_cp'] for r in rows] == [False, True]
+    assert all(r['latency_ms'] > 0 and r['img_hw'] == (112, 200) for r in rows)
+    assert 'with_cp=True' in format_table(rows)
+
+
+def test_gather_backward_rows_interleave_the_backwards(tmp_path, monkeypatch):
+    """--gather-backward: the three variants timed in alternation; the row-sum ones really run
+    their own backward (sorted, then chunked) and the baseline F.embedding_bag's (calls
+    counted, not timed)."""
+    import tgrip.models.layers.weighted_row_sum as wrs
+    from tgrip.benchmarking import bench_gather_backward, format_table
+    calls = []
+    original = wrs.WeightedRowSum.backward
+    monkeypatch.setattr(wrs.WeightedRowSum, 'backward', staticmethod(
+        lambda ctx, grad: calls.append((wrs._BUILTIN, wrs._SORTED)) or original(ctx, grad)))
+    rows = bench_gather_backward(DEMO_TGRIP, repeats=1, device='cpu', cfg_options={
+        'test_dataloader.dataset.data_root': f'{tmp_path}/'})
+    assert [r['gather'] for r in rows] == [
+        'row-sum backward (default)', 'embedding_bag backward',
+        'row-sum backward, chunked index_add_ (other devices)']
+    # our backward ran sorted and chunked, and never inside the builtin_backward context
+    assert calls and not any(builtin for builtin, _ in calls)
+    assert {sorted_path for _, sorted_path in calls} == {True, False}
+    assert wrs._SORTED and not wrs._BUILTIN  # the contexts restored the defaults
+    assert rows[1]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
+    assert 'embedding_bag backward' in format_table(rows)
