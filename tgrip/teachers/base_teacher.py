@@ -1,4 +1,4 @@
-"""The contract every semantic teacher follows, and config-level identity helpers.
+"""The contract every semantic teacher follows, and the folder-safe name of a teacher.
 
 A teacher turns vehicle observations into unit-norm embeddings, offline:
 ``tools/create_semantic_gt.py`` builds it from the config's ``semantic_teacher`` dict, feeds it
@@ -7,7 +7,8 @@ batches of crops (decoded and preprocessed in DataLoader workers with
 :meth:`BaseSemanticTeacher.encode_annotations` returns. At training time nothing is built:
 :func:`describe_teacher` gives the identity string, the embedding width and the cache folder name
 from the config dict alone (no weights, no network), which is what the semantic-GT transform
-compares with the cache.
+compares with the cache; it lives in :mod:`tgrip.utils.teacher_identity` (the late binding of
+configs needs it below the teachers) and stays importable from here.
 """
 import re
 from typing import Callable, Dict, List, Optional, Sequence
@@ -15,7 +16,7 @@ from typing import Callable, Dict, List, Optional, Sequence
 import torch
 from torch import Tensor, nn
 
-from tgrip.registry import TEACHERS
+from tgrip.utils.teacher_identity import describe_teacher
 
 __all__ = ['BaseSemanticTeacher', 'describe_teacher', 'teacher_slug']
 
@@ -25,27 +26,6 @@ def teacher_slug(*parts: str) -> str:
     becomes ``-``."""
     text = '_'.join(str(p) for p in parts if p)
     return re.sub(r'[^A-Za-z0-9.\-_]+', '-', text).strip('-_') or 'teacher'
-
-
-def describe_teacher(cfg: dict) -> dict:
-    """Identity of the teacher a config dict names, without building it.
-
-    Args:
-        cfg (dict): a ``semantic_teacher`` config (``type`` + the class's arguments).
-
-    Returns:
-        dict: ``identity`` (str: model, weights, preprocessing, prompts), ``embed_dim`` (int) and
-        ``slug`` (the store's folder name under ``semantic_cache.root``).
-    """
-    if not isinstance(cfg, dict) or 'type' not in cfg:
-        raise ValueError(f'a semantic_teacher config must be a dict with a "type", got {cfg!r}')
-    kwargs = dict(cfg)
-    kind = kwargs.pop('type')
-    cls = kind if isinstance(kind, type) else TEACHERS.get(kind)
-    if cls is None:
-        raise KeyError(f'semantic teacher type {kind!r} is not registered in TEACHERS '
-                       f'(known: {sorted(TEACHERS.module_dict)})')
-    return cls.describe(**kwargs)
 
 
 class BaseSemanticTeacher(nn.Module):

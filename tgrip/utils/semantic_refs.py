@@ -21,6 +21,8 @@ Hand-written: mmengine has no late-bound variables in its (non-lazy) config file
 """
 from typing import Iterator
 
+from .teacher_identity import describe_teacher
+
 __all__ = ['resolve_semantic_refs', 'SEMANTIC_TARGET_TYPES', 'SEMANTIC_REF_TYPES']
 
 SEMANTIC_TARGET_TYPES = ('LoadSemanticTargets', 'tgrip.LoadSemanticTargets')
@@ -47,7 +49,6 @@ def _semantic_steps(node) -> Iterator[dict]:
 
 def _teacher_width(teacher) -> int:
     """The embedding width the teacher config describes (no weights are loaded)."""
-    from tgrip.teachers import describe_teacher  # here: tgrip.utils must not need the teachers
     return int(describe_teacher(_plain(teacher))['embed_dim'])
 
 
