@@ -76,7 +76,14 @@ class WinogradConv2d(nn.Conv2d):
     convolution; the same parameters, state-dict keys and results within float error.
 
     Shapes: ``(B, C_in, H, W) -> (B, C_out, H, W)`` (with the layer's padding, usually 1).
+
+    Attributes:
+        nnpack (bool): whether the layer takes the NNPACK path where it applies (a class
+            default; :class:`~tgrip.models.layers.BNFoldedConv2d` starts with it off and
+            :func:`use_winograd_convs` switches it on for eligible layers).
     """
+
+    nnpack = True
 
     def _use_nnpack(self, x: Tensor) -> bool:
         if x.device.type != 'cpu' or x.dtype != torch.float32 or x.dim() != 4 \
@@ -91,7 +98,7 @@ class WinogradConv2d(nn.Conv2d):
         return True
 
     def forward(self, x: Tensor) -> Tensor:
-        if not self._use_nnpack(x):
+        if not (self.nnpack and self._use_nnpack(x)):
             return super().forward(x)
         return nnpack_convolution(x, self.weight, self.bias, self.padding)
 
@@ -100,8 +107,9 @@ def use_winograd_convs(module: nn.Module) -> int:
     """Turn every eligible ``nn.Conv2d`` inside ``module`` into a :class:`WinogradConv2d` in
     place (same parameters and buffers; only the class changes).
 
-    A :class:`~tgrip.models.layers.BNFoldedConv2d` (:func:`~tgrip.models.layers.fold_batch_norms`)
-    that is eligible keeps its class and has its NNPACK path switched on (``nnpack = True``).
+    A :class:`WinogradConv2d` subclass with its NNPACK path off (a
+    :class:`~tgrip.models.layers.BNFoldedConv2d` of :func:`~tgrip.models.layers.fold_batch_norms`)
+    that is eligible keeps its class and has the path switched on (``nnpack = True``).
 
     Returns:
         int: how many layers were converted.
@@ -113,13 +121,12 @@ def use_winograd_convs(module: nn.Module) -> int:
         raise RuntimeError('WinogradConv2d needs NNPACK (torch.backends.nnpack.is_available() '
                            'is False here: a PyTorch built without it, or a CPU without AVX2 / '
                            'NEON); set model.test_cfg.winograd=False')
-    from .bn_folded_conv2d import BNFoldedConv2d  # here: that module imports this one
     count = 0
     for sub in module.modules():
         if type(sub) is nn.Conv2d and winograd_eligible(sub):
             sub.__class__ = WinogradConv2d
             count += 1
-        elif isinstance(sub, BNFoldedConv2d) and winograd_eligible(sub) and not sub.nnpack:
+        elif isinstance(sub, WinogradConv2d) and not sub.nnpack and winograd_eligible(sub):
             sub.nnpack = True
             count += 1
     return count
