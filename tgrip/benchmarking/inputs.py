@@ -1,11 +1,17 @@
-"""A preprocessed batch for a config's network: a real test window when its infos exist, else
-synthetic images of the config's size seen by a 6-camera ring."""
+"""The network of a config and a batch to time it on: the test split's first window when its
+infos exist, else synthetic images of the config's size seen by a ring of six cameras."""
 
 __all__ = ['_model_inputs']
 
 
 def _model_inputs(cfg, batch_size: int, device):
-    """A preprocessed batch for the config's model: a real test window if possible."""
+    """The config's model (built, not moved to ``device``) and a collated batch of
+    ``batch_size`` copies of one window (imgs (T_in, N, 3, H, W) uint8, cam2img (T_in, N, 3, 3),
+    cam2ego (T_in, N, 4, 4), ...), ready for the model's data preprocessor.
+
+    Returns:
+        tuple: ``(model, batch, source)``, source ``'test window 0'`` or ``'synthetic'``.
+    """
     import numpy as np
     import torch
     from mmengine.dataset import pseudo_collate
