@@ -89,17 +89,19 @@ def parse_args(argv=None):
                         'interleaved')
     parser.add_argument('--winograd', action='store_true',
                         help='--model: also time a copy whose 3x3 convolutions run NNPACK\'s '
-                        'Winograd kernels (model.test_cfg.winograd=True), interleaved')
+                        'Winograd kernels (the inference optimisation winograd alone, '
+                        'tgrip.apis.optimize_for_inference), interleaved')
     parser.add_argument('--fast-cpu', action='store_true',
                         help='--model: also time a copy with all CPU inference rewrites '
-                        '(model.test_cfg winograd, fold_bn and fast_gelu = True), interleaved')
+                        '(--optimize all of tools/test.py: fold_bn, winograd, fast_gelu), '
+                        'interleaved')
     parser.add_argument('--backends', nargs='+', default=None,
                         choices=['torch', 'torch-rewrites', 'onnxruntime', 'openvino',
                                  'openvino-bf16'],
                         help='--model: full-window and streaming latency and peak RSS per '
                         'backend (exported ONNX graphs on ONNX Runtime / OpenVINO; '
-                        'torch-rewrites: eager with the test_cfg CPU rewrites winograd, fold_bn, '
-                        'fast_gelu), one process per row, --warmup and --repeats as given; '
+                        'torch-rewrites: eager optimised with every CPU inference rewrite, '
+                        '--optimize all), one process per row, --warmup and --repeats as given; '
                         'replaces the eager rows')
     parser.add_argument('--train-step', action='store_true',
                         help='--model: peak memory and time of one training step, with and '

@@ -10,12 +10,14 @@ image features of the past frames, and writes to ``DIR`` (default
   as a black box, future positions fainter), the window's warm-up state in the title;
 - ``<scene>.gif`` over the frames (``--no-gif`` turns it off);
 - ``latency.json``: per frame the stage times (load, image features, BEV + temporal + heads,
-  post-processing, total; ms), the window tokens and resets, and the median total over the
-  frames whose window is full.
+  post-processing, total; ms), the window tokens and resets, the median total over the
+  frames whose window is full, and the ``--optimize`` rewrites (null: none).
 
 ``CKPT`` is a weights-only file (``tools/export.py``) or ``none`` (random initialisation).
 ``--backend onnxruntime|openvino`` runs the network on the exported streaming graphs of these
-weights (image encoder per frame, BEV graph per window; docs/deployment.md).
+weights (image encoder per frame, BEV graph per window; docs/deployment.md). ``--optimize
+fold_bn,winograd,fast_gelu`` (or ``all``) applies the CPU inference rewrites to the loaded
+PyTorch model (:func:`tgrip.apis.optimize_for_inference`, docs/inference.md).
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
@@ -26,6 +28,7 @@ import statistics
 
 from mmengine.config import DictAction
 
+from tgrip.apis.optimize import OPTIMIZE_HELP, tool_optimize_options
 from tgrip.utils.config_loading import load_config
 from tgrip.utils.path_safety import safe_filename
 
@@ -52,8 +55,14 @@ def parse_args(argv=None):
                         help='run the network on PyTorch or on its exported streaming graphs')
     parser.add_argument('--graph-dir', help='with --backend: a folder of streaming graphs of '
                         'this checkpoint; default: export to a temporary folder')
+    parser.add_argument('--optimize', metavar='NAMES', help=OPTIMIZE_HELP)
     parser.add_argument('--cfg-options', nargs='+', action=DictAction)
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    try:  # the keyword arguments of tgrip.apis.optimize_for_inference, or None
+        args.optimize = tool_optimize_options(args.optimize, args.backend)
+    except ValueError as err:
+        parser.error(str(err))
+    return args
 
 
 def main(argv=None):
@@ -70,7 +79,7 @@ def main(argv=None):
     if args.max_frames:
         frames = frames[:args.max_frames]
     ckpt = None if args.checkpoint.lower() == 'none' else args.checkpoint
-    model = init_model(cfg, ckpt, args.device)
+    model = init_model(cfg, ckpt, args.device, optimize=args.optimize)
     backend = None
     if args.backend != 'torch':  # the image-encoder and BEV graphs of these weights
         from tgrip.apis import load_runtime_backend
@@ -109,7 +118,7 @@ def main(argv=None):
               + ', '.join(f'{n} {v:.0f} ms' for n, v in result.timings_ms.items()))
     totals = [r['timings_ms']['total'] for r in records if r.get('state') == 'full']
     summary = dict(config=args.config, checkpoint=args.checkpoint, scene=args.scene,
-                   backend=args.backend,
+                   backend=args.backend, optimize=args.optimize,
                    frames=len(frames), num_frames=predictor.num_frames, warmup=args.warmup,
                    median_full_window_ms=statistics.median(totals) if totals else None,
                    records=records)

@@ -3,7 +3,9 @@
 Same argument set as mmdet3d's ``tools/test.py``. ``--show-dir`` asks the visualisation hook
 (``default_hooks.visualization``) to write pictures of the predictions under the work dir.
 ``--backend onnxruntime|openvino`` runs the network on the exported ONNX graph of the checkpoint
-(docs/deployment.md); the pipeline, post-processing and metrics stay the same.
+(docs/deployment.md); the pipeline, post-processing and metrics stay the same. ``--optimize
+fold_bn,winograd,fast_gelu`` (or ``all``) applies the CPU inference rewrites to the loaded
+PyTorch model (:func:`tgrip.apis.optimize_for_inference`, docs/inference.md).
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
@@ -15,6 +17,7 @@ from mmengine.config import Config, DictAction
 from mmengine.registry import RUNNERS
 from mmengine.runner import Runner
 
+from tgrip.apis.optimize import OPTIMIZE_HELP, tool_optimize_options
 from tgrip.engine import add_checkpoint_guard
 from tgrip.utils import (load_config, register_checkpoint_io,
                          register_all_modules, setup_cpu_distributed, teardown_distributed)
@@ -40,8 +43,13 @@ def parse_args(argv=None):
     parser.add_argument('--graph-dir', help='with --backend: a folder of exported graphs of '
                         'this checkpoint (tools/deployment/export_onnx.py); default: export to '
                         'a temporary folder')
+    parser.add_argument('--optimize', metavar='NAMES', help=OPTIMIZE_HELP)
     parser.add_argument('--local_rank', '--local-rank', type=int, default=0)
     args = parser.parse_args(argv)
+    try:  # the keyword arguments of tgrip.apis.optimize_for_inference, or None
+        args.optimize = tool_optimize_options(args.optimize, args.backend)
+    except ValueError as err:
+        parser.error(str(err))
     if 'LOCAL_RANK' not in os.environ:
         os.environ['LOCAL_RANK'] = str(args.local_rank)
     return args
@@ -81,6 +89,8 @@ def main(argv=None):
         runner = Runner.from_cfg(cfg) if 'runner_type' not in cfg else RUNNERS.build(cfg)
         if args.backend != 'torch':
             use_runtime_backend(runner, cfg, args)
+        elif args.optimize is not None:
+            use_optimized_model(runner, args.optimize)
         metrics = runner.test()
     except BaseException:
         teardown_distributed(wait=False)
@@ -105,6 +115,13 @@ def use_runtime_backend(runner, cfg: Config, args) -> None:
     from tgrip.apis import attach_runtime_backend
     runner.load_or_resume()  # runner.test() does not load again
     attach_runtime_backend(runner.model, args.backend, args.graph_dir, cfg=cfg)
+
+
+def use_optimized_model(runner, options: dict) -> None:
+    """Load the checkpoint, then apply the inference rewrites to the loaded model."""
+    from tgrip.apis import optimize_for_inference
+    runner.load_or_resume()  # runner.test() does not load again
+    optimize_for_inference(runner.model, **options)
 
 
 def format_results(metrics: dict, title: str = '') -> str:

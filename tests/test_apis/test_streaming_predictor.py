@@ -151,16 +151,16 @@ def test_init_model_loads_weights_only(tmp_path, model_and_frames):
 
 
 def test_stream_equals_full_window_with_the_cpu_inference_rewrites(model_and_frames):
-    """test_cfg winograd (NNPACK 3x3 convolutions) and fold_bn (batch norms folded into their
-    convolutions) on both paths: streaming still equals the full window (both treat every
-    image of a batch alone), while the outputs differ from the plain model's (they really
-    ran)."""
-    from tgrip.models.layers import fold_batch_norms, use_fast_gelu, use_winograd_convs
+    """optimize_for_inference with fold_bn (batch norms folded into their convolutions),
+    winograd (NNPACK 3x3 convolutions) and fast_gelu on both paths: streaming still equals the
+    full window (both treat every image of a batch alone), while the outputs differ from the
+    plain model's (they really ran)."""
+    from tgrip.apis import optimize_for_inference
     model, frames = model_and_frames
-    fast = copy.deepcopy(model)
-    assert fold_batch_norms(fast) > 0
-    assert use_winograd_convs(fast) > 0
-    use_fast_gelu(fast)  # the demo backbone (EfficientViT-B) has no GELU: a no-op here
+    # the demo backbone (EfficientViT-B) has no GELU: fast_gelu is a no-op here
+    fast = optimize_for_inference(copy.deepcopy(model), fold_bn=True, winograd=True,
+                                  fast_gelu=True)
+    assert fast.inference_optimizations['fold_bn'] and fast.inference_optimizations['winograd']
     scene = frames[0]['scene_name']
     frames = [f for f in frames if f['scene_name'] == scene][:5]
     predictor, plain = StreamingPredictor(fast), StreamingPredictor(model)

@@ -1,4 +1,5 @@
 """FastGELUTanh: the tanh GELU computed as x * sigmoid(2u) at inference."""
+import pytest
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -14,7 +15,7 @@ def test_equals_the_double_precision_tanh_gelu():
     torch.manual_seed(0)
     x = torch.cat([torch.randn(100000) * 3, torch.linspace(-30, 30, 2001),
                    torch.tensor([0.0, -0.0, 1e-30, -1e-30, 1e4, -1e4])])
-    act = FastGELUTanh()
+    act = FastGELUTanh().eval()
     with torch.no_grad():
         out = act(x)
         aten = F.gelu(x, approximate='tanh')
@@ -31,38 +32,36 @@ def test_equals_the_double_precision_tanh_gelu():
         assert float((act(x.double()) - ref).abs().max()) < 1e-12
 
 
-def test_training_and_low_precision_use_the_aten_gelu():
+def test_training_mode_is_refused_and_low_precision_uses_the_aten_gelu():
     torch.manual_seed(0)
-    x = torch.randn(1000, requires_grad=True)
-    act = FastGELUTanh()
-    out = act(x)
-    assert torch.equal(out, F.gelu(x, approximate='tanh'))
-    out.sum().backward()
-    g = x.grad.clone()
-    x.grad = None
-    F.gelu(x, approximate='tanh').sum().backward()
-    assert torch.equal(g, x.grad)
-    xb = x.detach().bfloat16()
+    x = torch.randn(1000)
+    with pytest.raises(RuntimeError, match='inference module'):
+        FastGELUTanh()(x)  # a new module is in training mode
+    act = FastGELUTanh().eval()
+    xb = x.bfloat16()
     with torch.no_grad():
         assert torch.equal(act(xb), F.gelu(xb, approximate='tanh'))
+    # autograd on and an input without gradients (a frozen model): the fast formula runs
+    assert not torch.equal(act(x), F.gelu(x, approximate='tanh'))
+    assert torch.allclose(act(x), F.gelu(x, approximate='tanh'), rtol=3e-6, atol=1e-6)
 
 
 def test_conversion_takes_tanh_gelus_only():
     from timm.layers import activations as timm_layers  # timm: the backbone's library
     net = nn.Sequential(nn.GELU(approximate='tanh'), nn.GELU(), timm_layers.GELUTanh(),
-                        nn.Sequential(nn.GELU(approximate='tanh')), nn.SiLU())
-    assert use_fast_gelu(net) == 3
+                        nn.Sequential(nn.GELU(approximate='tanh')), nn.SiLU()).eval()
+    assert use_fast_gelu(net) == ['0', '2', '3.0']
     assert [type(m).__name__ for m in net] == ['FastGELUTanh', 'GELU', 'FastGELUTanh',
                                                'Sequential', 'SiLU']
-    assert type(net[3][0]) is FastGELUTanh
-    assert use_fast_gelu(net) == 0
+    assert type(net[3][0]) is FastGELUTanh and not net[3][0].training
+    assert use_fast_gelu(net) == []
 
 
 def test_sliced_passes_equal_one_pass():
     """The CPU loop over slices: any slice size, the last slice short, strided inputs."""
     torch.manual_seed(0)
     x = torch.randn(7, 13, 31) * 4  # 2821 elements: 2 full slices of 1000 and one of 821
-    whole, sliced = FastGELUTanh(), FastGELUTanh()
+    whole, sliced = FastGELUTanh().eval(), FastGELUTanh().eval()
     sliced.chunk = 1000
     ref = _gelu64(x)
     with torch.no_grad():

@@ -1,8 +1,8 @@
 """WinogradConv2d: NNPACK's Winograd 3x3 convolution at CPU inference, the ordinary one elsewhere.
 
-The fast path must equal the reference (oneDNN) convolution within float error, leave training
-bit-for-bit alone, convert only the layers it can run, and give a whole model's predictions
-within a stated tolerance.
+The fast path must equal the reference (oneDNN) convolution within float error, refuse training
+mode, replace only the layers it can run (new instances on the same weights), and give a whole
+model's predictions within a stated tolerance.
 """
 import copy
 
@@ -11,14 +11,13 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from tests.fixtures.bev_batch import (assert_rewrite_keeps_the_model, collate, make_window,
+from tests.fixtures.bev_batch import (assert_optimized_keeps_the_model, collate, make_window,
                                      tiny_model_cfg)
+from tgrip.apis import init_model, optimize_for_inference
 from tgrip.models.layers import winograd_conv2d
 from tgrip.models.layers.winograd_conv2d import (WinogradConv2d, nnpack_available,
                                                  use_winograd_convs, winograd_eligible)
-
 from tgrip.registry import MODELS
-
 
 
 def test_nnpack_is_available_here():
@@ -41,8 +40,9 @@ def test_one_layer_equals_the_double_precision_convolution(bias):
                      None if conv.bias is None else conv.bias.double(), padding=1)
     with torch.no_grad():
         plain = conv(x)
-    fast = copy.deepcopy(conv)
-    assert use_winograd_convs(fast) == 1 and type(fast) is WinogradConv2d
+    net = nn.Sequential(copy.deepcopy(conv)).eval()
+    assert use_winograd_convs(net) == ['0'] and type(net[0]) is WinogradConv2d
+    fast = net[0]
     with torch.no_grad():
         out = fast(x)
     assert out.shape == plain.shape
@@ -61,20 +61,22 @@ def test_one_layer_equals_the_double_precision_convolution(bias):
     assert _rel_err(out0, F.conv2d(x, conv.weight, conv.bias)) < 2e-4
 
 
-def test_training_autocast_and_grads_keep_the_ordinary_convolution():
+def test_training_mode_is_refused_and_other_inputs_take_the_ordinary_convolution():
     torch.manual_seed(0)
     conv = nn.Conv2d(8, 8, 3, padding=1)
-    fast = copy.deepcopy(conv)
-    fast.__class__ = WinogradConv2d
-    x = torch.randn(1, 8, 20, 20, requires_grad=True)
-    assert torch.equal(fast(x), conv(x))  # autograd on: bit-identical to nn.Conv2d
-    fast(x).sum().backward()
-    assert fast.weight.grad is not None and x.grad is not None
+    fast = WinogradConv2d.from_conv(conv)
+    assert fast.weight is conv.weight and fast.bias is conv.bias  # the same tensors
+    x = torch.randn(1, 8, 20, 20)
+    with pytest.raises(RuntimeError, match='inference layer'):
+        fast(x)  # conv is in training mode, and so is the new layer
+    fast.eval()
     with torch.no_grad(), torch.autocast('cpu', dtype=torch.bfloat16):
         assert torch.equal(fast(x), conv(x))
     fast64, conv64 = copy.deepcopy(fast).double(), copy.deepcopy(conv).double()
     with torch.no_grad():  # float64: the ordinary convolution
         assert torch.equal(fast64(x.double()), conv64(x.double()))
+    with pytest.raises(ValueError, match='not a 3x3'):
+        WinogradConv2d.from_conv(nn.Conv2d(8, 8, 3, stride=2))
 
 
 def test_only_eligible_layers_are_converted():
@@ -89,20 +91,23 @@ def test_only_eligible_layers_are_converted():
         nn.Conv2d(8, 8, 3, padding=3),              # padding >= kernel (NNPACK fails): no
         nn.Sequential(nn.Conv2d(8, 8, 3, padding=1)))  # nested: yes
     keys = list(net.state_dict())
-    assert use_winograd_convs(net) == 2
+    assert use_winograd_convs(net) == ['0', '8.0']
     assert [type(m) is WinogradConv2d for m in net[:8]] == [True] + [False] * 7
-    assert type(net[8][0]) is WinogradConv2d and winograd_eligible(net[8][0])
+    assert type(net[8][0]) is WinogradConv2d and not winograd_eligible(net[8][0])
     assert list(net.state_dict()) == keys
-    assert use_winograd_convs(net) == 0  # idempotent
+    assert use_winograd_convs(net) == []  # idempotent
+    # a convolution held twice (shared) becomes one layer, held twice
+    shared = nn.Conv2d(4, 4, 3, padding=1)
+    net = nn.Sequential(shared, nn.Sequential(shared))
+    assert use_winograd_convs(net) == ['0'] and net[1][0] is net[0]
 
 
 def test_no_nnpack_is_a_clear_error_and_a_converted_layer_falls_back(monkeypatch):
     torch.manual_seed(0)
     conv = nn.Conv2d(6, 6, 3, padding=1)
-    fast = copy.deepcopy(conv)
-    use_winograd_convs(fast)
+    fast = WinogradConv2d.from_conv(conv).eval()
     monkeypatch.setattr(winograd_conv2d, 'nnpack_available', lambda: False)
-    with pytest.raises(RuntimeError, match='test_cfg.winograd=False'):
+    with pytest.raises(RuntimeError, match='leave winograd out'):
         use_winograd_convs(nn.Sequential(nn.Conv2d(2, 2, 3)))
     x = torch.randn(1, 6, 9, 9)
     with torch.no_grad():  # e.g. a converted model on a CPU without AVX2: the ordinary conv
@@ -110,35 +115,46 @@ def test_no_nnpack_is_a_clear_error_and_a_converted_layer_falls_back(monkeypatch
 
 
 def test_a_model_with_winograd_predicts_what_the_plain_one_does():
-    """test_cfg.winograd=True: same weights, outputs within 1e-4 of their std, and training
-    forwards bit-identical."""
+    """The step with winograd alone on the tiny model loaded with the plain one's state dict:
+    the same weight tensors, outputs within 1e-4 of their std, training mode refused."""
     cfg = tiny_model_cfg()
     torch.manual_seed(0)
     plain = MODELS.build(cfg.model).eval()
-    cfg_fast = tiny_model_cfg(test_cfg=dict(winograd=True))
-    torch.manual_seed(0)
-    fast = MODELS.build(cfg_fast.model).eval()
+    fast = MODELS.build(cfg.model)
     fast.load_state_dict(plain.state_dict())
+    keys = list(fast.state_dict())
+    optimize_for_inference(fast, fold_bn=False, winograd=True)
     converted = [n for n, m in fast.named_modules() if type(m) is WinogradConv2d]
+    assert converted == fast.inference_optimizations['winograd']
     # the tiny backbone (EfficientViT-b0) has depthwise 3x3s only; EfficientViT-L's fused
     # MBConvs are plain 3x3s
     assert len(converted) >= 10 and any(n.startswith('neck') for n in converted) \
         and any(n.startswith('head') for n in converted)
+    assert list(fast.state_dict()) == keys
     inputs = plain.data_preprocessor(collate([make_window(seed=3)]), False)['inputs']
-    assert_rewrite_keeps_the_model(plain, fast, inputs)
-    with pytest.raises(ValueError, match='test_cfg.winograd must be True or False'):
-        MODELS.build(tiny_model_cfg(test_cfg=dict(winograd='yes')).model)
+    assert_optimized_keeps_the_model(plain, fast, inputs)
 
 
-def test_every_config_takes_the_switch_from_the_command_line():
-    """model.test_cfg.winograd is a key of the base model config, so --cfg-options accepts it
-    (the tools reject unknown keys) and the built model carries Winograd layers."""
+def test_init_model_applies_the_step_after_loading(tmp_path):
+    """init_model(..., optimize='winograd'): the checkpoint of the plain model loads, then the
+    layers are replaced; the demo config carries no rewrite key."""
     import os.path as osp
 
     from conftest import REPO_ROOT
     from tgrip.utils import load_config
     config = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
-    assert load_config(config).model.test_cfg.winograd is False
-    cfg = load_config(config, {'model.test_cfg.winograd': True})
-    model = MODELS.build(cfg.model)
-    assert any(type(m) is WinogradConv2d for m in model.modules())
+    assert 'winograd' not in load_config(config).model.test_cfg
+    torch.manual_seed(0)
+    plain = init_model(config, None)
+    with torch.no_grad():
+        for p in plain.parameters():
+            p.add_(0.01)  # weights the model's own initialisation does not give
+    ckpt = tmp_path / 'plain.pth'
+    torch.save(dict(state_dict=plain.state_dict()), ckpt)
+    model = init_model(config, str(ckpt), optimize='winograd')
+    layers = [m for m in model.modules() if type(m) is WinogradConv2d]
+    assert layers and model.inference_optimizations == dict(winograd=[
+        n for n, m in model.named_modules() if type(m) is WinogradConv2d])
+    name = model.inference_optimizations['winograd'][0]
+    assert torch.equal(model.get_submodule(name).weight, plain.get_submodule(name).weight)
+    assert not hasattr(init_model(config, str(ckpt)), 'inference_optimizations')  # default

@@ -10,6 +10,7 @@ from .backends import BACKEND_NAMES, build_backend
 from .inference import init_model
 from .onnx_export import (DEFAULT_OPSET, MANIFEST, ExportError, export_model_cfg,
                           export_onnx)
+from .optimize import OPTIMIZE_REPORT_ATTR
 
 __all__ = ['pipeline_img_shape', 'build_export_model', 'export_from_config',
            'attach_runtime_backend', 'load_runtime_backend', 'BACKENDS']
@@ -37,9 +38,15 @@ def build_export_model(cfg: Config, weights: Union[None, str, torch.nn.Module] =
     Args:
         cfg (Config): the (resolved) config.
         weights: a checkpoint path, a built model whose state dict to copy (its training-only
-            parts are skipped), or None (the model's own initialisation).
+            parts are skipped; not one whose batch norms
+            :func:`~tgrip.apis.optimize_for_inference` folded), or None (the model's own
+            initialisation).
         camera_plan (str): ``'packed'`` or ``'dense'`` (:func:`export_model_cfg`).
     """
+    if (getattr(weights, OPTIMIZE_REPORT_ATTR, None) or {}).get('fold_bn'):
+        raise ExportError('the model\'s batch norms were folded (optimize_for_inference): '
+                          'export the plain loaded model (no --optimize with --backend); the '
+                          'runtimes fold batch norms themselves')
     cfg = Config(dict(cfg))  # a copy: the caller's model config stays as it is
     cfg.model = export_model_cfg(cfg.model, camera_plan)
     if isinstance(weights, str) and not osp.isfile(weights):

@@ -1,12 +1,14 @@
 """Build an inference model from a config and a checkpoint."""
 import os.path as osp
-from typing import Optional, Union
+from typing import Dict, List, Optional, Union
 
 import torch
 from mmengine.config import Config
 from mmengine.registry import init_default_scope
 
 from tgrip.utils.safe_pickle import load_info_file
+
+from .optimize import optimize_for_inference, optimize_options
 
 __all__ = ['init_model', 'load_model_weights', 'scene_frame_infos']
 
@@ -54,8 +56,11 @@ def load_model_weights(model: torch.nn.Module, checkpoint: str, strict: bool = T
 
 def init_model(config: Union[str, Config], checkpoint: Optional[str] = None,
                device: Union[str, torch.device] = 'cpu', cfg_options: Optional[dict] = None,
-               strict: bool = True, require: Optional[str] = None) -> torch.nn.Module:
-    """Build the config's model in eval mode on ``device``, with the weights of ``checkpoint``.
+               strict: bool = True, require: Optional[str] = None,
+               optimize: Union[None, bool, str, List[str], Dict[str, bool]] = None
+               ) -> torch.nn.Module:
+    """Build the config's model in eval mode on ``device``, with the weights of ``checkpoint``,
+    optionally optimised for inference once loaded.
 
     Args:
         config (str | Config): config file or loaded config (``--cfg-options`` already merged).
@@ -65,6 +70,10 @@ def init_model(config: Union[str, Config], checkpoint: Optional[str] = None,
         cfg_options (dict, optional): merged into a config given as a file.
         strict (bool): refuse checkpoints whose keys do not match (training-only parts excepted).
         require (str, optional): see :func:`load_model_weights`.
+        optimize (optional): the inference-optimisation step after loading
+            (:func:`tgrip.apis.optimize_for_inference`), as
+            :func:`~tgrip.apis.optimize_options` reads it: None (default) = none, True = its
+            defaults, ``'fold_bn,winograd'`` / a list = those, a dict = its keyword arguments.
 
     Returns:
         nn.Module: the model, with the config as ``model.cfg``.
@@ -83,7 +92,11 @@ def init_model(config: Union[str, Config], checkpoint: Optional[str] = None,
     if checkpoint is not None and str(checkpoint).lower() != 'none':
         load_model_weights(model, checkpoint, strict=strict, require=require)
     model.cfg = cfg
-    return model.to(torch.device(device)).eval()
+    model = model.to(torch.device(device)).eval()
+    options = optimize_options(optimize)
+    if options is not None:
+        optimize_for_inference(model, **options)
+    return model
 
 
 def scene_frame_infos(cfg: Config, scene: Optional[str] = None, split: str = 'test') -> list:

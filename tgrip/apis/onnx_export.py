@@ -24,9 +24,10 @@ eager default model keeps its faster paths and the same weights load into both):
   (``pose_inverse='rigid'``): ONNX has no matrix solve;
 - deformable attention samples with ``grid_sample`` (ONNX ``GridSample``), not with the
   weighted gather of the eager CPU path (``sampling='grid_sample'``);
-- no inference chunking of the encoder FFN (``ffn_chunk=None``) and none of the eager CPU
-  rewrites (``test_cfg`` ``winograd`` / ``fold_bn`` / ``fast_gelu`` off): the runtimes fuse
-  and pick kernels themselves.
+- no inference chunking of the encoder FFN (``ffn_chunk=None``). The export builds its own
+  model from the config and loads the plain weights into it: it is never optimised by
+  :func:`tgrip.apis.optimize_for_inference` (the runtimes fold batch norms and pick kernels
+  themselves).
 
 Every graph is written under a temporary name and renamed when complete and checked, so a
 failed export leaves no file under the final name.
@@ -55,7 +56,6 @@ MANIFEST = 'graphs.json'
 # attentions whose exportable form is known (they take ``sampling`` / ``plan_mode``)
 SELF_ATTENTIONS = ('TemporalSelfAttention', 'BEVDeformableSelfAttention')
 CROSS_ATTENTIONS = ('SpatialCrossAttention', )
-EAGER_REWRITES = ('winograd', 'fold_bn', 'fast_gelu')
 # the spatial cross-attention's static-shape plans (``export_model_cfg(camera_plan=...)``)
 CAMERA_PLANS = ('packed', 'dense')
 
@@ -91,11 +91,7 @@ def export_model_cfg(model_cfg: dict, camera_plan: str = 'packed') -> dict:
         cfg['head'] = dict(cfg['head'], losses=None)
     if isinstance(cfg.get('backbone'), dict) and 'pretrained' in cfg['backbone']:
         cfg['backbone'] = dict(cfg['backbone'], pretrained=None)
-    test_cfg = dict(cfg.get('test_cfg') or {})
-    for key in EAGER_REWRITES:
-        test_cfg[key] = False
-    test_cfg['semantic'] = False
-    cfg['test_cfg'] = test_cfg
+    cfg['test_cfg'] = dict(cfg.get('test_cfg') or {}, semantic=False)
     enc = dict(cfg['bev_encoder'])
     if enc.get('type') != 'BEVFormerEncoder':
         raise ExportError(f'model.bev_encoder.type={enc.get("type")!r} has no exportable form '

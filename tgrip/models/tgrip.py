@@ -29,17 +29,15 @@ from tgrip.geometry.bev_grid import bev_grid_size
 from tgrip.registry import MODELS
 from tgrip.structures import BEVDataSample
 from .utils import ego_motion_vectors, predict_instances
-from .layers import fold_batch_norms, use_fast_gelu, use_winograd_convs
 
-__all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES', 'INFERENCE_REWRITES', 'LOSS_TERMS_ATTR']
+__all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES', 'LOSS_TERMS_ATTR']
 
 # attribute of the summed loss that carries the logged terms (the optimizer wrapper's
 # non-finite check names the terms that went NaN / inf)
 LOSS_TERMS_ATTR = 'loss_terms'
 
-# the CPU inference rewrites switched on by test_cfg keys, in the order they are applied
-INFERENCE_REWRITES = (('fold_bn', fold_batch_norms), ('winograd', use_winograd_convs),
-                      ('fast_gelu', use_fast_gelu))
+# former test_cfg keys of the CPU inference rewrites (now tgrip.apis.optimize_for_inference)
+MOVED_TEST_CFG_KEYS = ('fold_bn', 'winograd', 'fast_gelu')
 
 # state-dict prefixes of the parts an inference model does not need (tools/export.py drops them;
 # the loss modules hold no state)
@@ -86,19 +84,13 @@ class TGRIP(BaseModel):
         test_cfg (dict, optional): inference switches (unknown keys are refused; the
             post-processing is ``postprocess`` alone): ``semantic=True`` makes ``predict`` also
             run the semantic head (``pred_semantic``, for the semantic metric and the query
-            tool; off by default: the head is training-only); ``semantic='auto'`` runs it for the batches whose data samples
-            carry teacher targets (``gt_semantic_index``, from ``LoadSemanticTargets``), so a
-            test pipeline with targets gets the semantic metric and validation without them
-            does not pay for the head. ``winograd=True`` runs the 3x3 convolutions of CPU
-            float32 inference through NNPACK's Winograd kernels
-            (:class:`tgrip.models.layers.WinogradConv2d`: equal within float error, faster on
-            CPUs without AVX-512; training, GPUs and bf16 keep the ordinary convolution).
-            ``fold_bn=True`` folds every batch norm that follows a convolution into it at
-            inference (:func:`tgrip.models.layers.fold_batch_norms`) and ``fast_gelu=True``
-            computes the tanh GELU as ``x * sigmoid(2 u)`` at inference
-            (:class:`tgrip.models.layers.FastGELUTanh`); all three change only classes (the
-            state-dict keys stay), run only with gradients off, and change the outputs by
-            float rounding (tested).
+            tool; off by default: the head is training-only); ``semantic='auto'`` runs it for
+            the batches whose data samples carry teacher targets (``gt_semantic_index``, from
+            ``LoadSemanticTargets``), so a test pipeline with targets gets the semantic metric
+            and validation without them does not pay for the head. The CPU inference rewrites
+            are a step on the loaded model (:func:`tgrip.apis.optimize_for_inference`): their
+            former keys ``fold_bn`` / ``winograd`` / ``fast_gelu`` are refused when True
+            (False, in older configs, is dropped).
         frozen_modules (sequence of str): children kept fixed in training (e.g. ``('backbone',
             'neck', 'bev_encoder')``): no gradients (``requires_grad=False``, so autograd does
             not record their forward and skips their backward) and always in eval mode
@@ -165,29 +157,33 @@ class TGRIP(BaseModel):
             self.loss_weighting = MODELS.build(dict(_cfg(loss_weighting), names=names))
 
         self.postprocess_cfg = _cfg(postprocess) or {}
-        self.test_cfg = _cfg(test_cfg) or {}
-        known = ('semantic', ) + tuple(k for k, _ in INFERENCE_REWRITES)
-        if 'postprocess' in self.test_cfg:  # one home for the post-processing settings
-            raise ValueError('TGRIP: test_cfg.postprocess is not read; set model.postprocess '
-                             '(e.g. --cfg-options model.postprocess.conf_threshold=0.2)')
-        for key in self.test_cfg:
-            if key not in known:
-                near = difflib.get_close_matches(str(key), known, n=1)
-                raise ValueError(f'TGRIP: unknown test_cfg key {key!r}'
-                                 + (f'; did you mean {near[0]!r}?' if near else '')
-                                 + f' (known: {", ".join(known)})')
+        self.test_cfg = self._check_test_cfg(_cfg(test_cfg) or {})
         if self.postprocess_cfg.get('nms_kernel', 0) is None:
             self.postprocess_cfg.setdefault('spatial_extent',
                                             float(max(abs(v) for v in self.bev_grid['xbound'][:2])))
         self.frozen_modules = self._check_frozen(frozen_modules)
         for name in self.frozen_modules:
             getattr(self, name).requires_grad_(False)
-        for key, convert in INFERENCE_REWRITES:
-            value = self.test_cfg.get(key, False)
-            if not isinstance(value, bool):
-                raise ValueError(f'TGRIP: test_cfg.{key} must be True or False, got {value!r}')
-            if value:
-                convert(self)
+
+    @staticmethod
+    def _check_test_cfg(test_cfg: dict) -> dict:
+        """``test_cfg`` checked (see the class docstring), without the former rewrite keys."""
+        for key in MOVED_TEST_CFG_KEYS:
+            value = test_cfg.pop(key, False)
+            if value is not False:  # the advice: the optimisation step of the tools / apis
+                raise ValueError(f'TGRIP: test_cfg.{key}={value!r} is no model switch: remove '
+                                 f'it and use `--optimize {key}` (tools/test.py, tools/stream.py)'
+                                 f' or tgrip.apis.init_model(..., optimize=dict({key}=True))')
+        if 'postprocess' in test_cfg:  # one home for the post-processing settings
+            raise ValueError('TGRIP: test_cfg.postprocess is not read; set model.postprocess '
+                             '(e.g. --cfg-options model.postprocess.conf_threshold=0.2)')
+        for key in test_cfg:
+            if key != 'semantic':
+                near = difflib.get_close_matches(str(key), ('semantic', ), n=1)
+                raise ValueError(f'TGRIP: unknown test_cfg key {key!r}'
+                                 + (f'; did you mean {near[0]!r}?' if near else '')
+                                 + ' (known: semantic)')
+        return test_cfg
 
     def _check_frozen(self, names: Sequence[str]) -> Tuple[str, ...]:
         if isinstance(names, str):

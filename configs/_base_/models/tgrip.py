@@ -38,6 +38,7 @@ model = dict(
                   offsets=dict(type='OffsetLoss', ignore_index=255))),
     loss_weighting=dict(type='UncertaintyWeighting'),
     postprocess=dict(conf_threshold=0.1, nms_kernel=None),
-    # CPU inference rewrites, off by default (docs/inference.md)
-    test_cfg=dict(winograd=False, fold_bn=False, fast_gelu=False),
+    # predict leaves the training-only semantic head out (stage-2 configs: 'auto'); the CPU
+    # inference rewrites are a step on the loaded model, --optimize (docs/inference.md)
+    test_cfg=dict(semantic=False),
 )

@@ -1,14 +1,14 @@
 """Reusable network layers: hand-written multi-scale deformable attention (pure PyTorch) and
-the rewrites of CPU inference: the Winograd (NNPACK) 3x3 convolution, batch norm folded into
-its convolution, the tanh GELU as a sigmoid."""
-from .bn_folded_conv2d import BNFoldedConv2d, fold_batch_norms
+the inference rewrites of a loaded model (``tgrip.apis.optimize_for_inference``): batch norms
+folded into their convolutions, the Winograd (NNPACK) 3x3 convolution, the tanh GELU as a
+sigmoid."""
+from .bn_folding import fold_batch_norms, folded_conv_parameters
 from .fast_gelu_tanh import FastGELUTanh, use_fast_gelu
-from .folded_batch_norm2d import FoldedBatchNorm2d, bn_folding_active
 from .ms_deform_attn import MSDeformAttn, ms_deform_attn, ms_deform_attn_pytorch
 from .ms_deform_attn_3d import MSDeformAttn3D
+from .replace_modules import replace_modules
 from .winograd_conv2d import WinogradConv2d, nnpack_available, use_winograd_convs
 
 __all__ = ['ms_deform_attn', 'ms_deform_attn_pytorch', 'MSDeformAttn', 'MSDeformAttn3D',
-           'WinogradConv2d', 'use_winograd_convs', 'nnpack_available', 'BNFoldedConv2d',
-           'fold_batch_norms', 'FoldedBatchNorm2d', 'bn_folding_active', 'FastGELUTanh',
-           'use_fast_gelu']
+           'WinogradConv2d', 'use_winograd_convs', 'nnpack_available', 'fold_batch_norms',
+           'folded_conv_parameters', 'FastGELUTanh', 'use_fast_gelu', 'replace_modules']

@@ -7,14 +7,21 @@ over slices of 2^18 elements, so a slice and its output stay in cache between th
 tensor is read from memory once. Max error against a float64 GELU 5e-7 (the ATen kernel's:
 4e-7; tested). EfficientViT's activation is this GELU. Speed: ``tools/benchmark.py --fast-cpu``
 (docs/benchmarks.md).
+
+:func:`use_fast_gelu` puts a :class:`FastGELUTanh` in place of each tanh GELU of a model
+(``tgrip.apis.optimize_for_inference(model, fast_gelu=True)``). It is an inference module: it
+writes into preallocated outputs, which autograd cannot follow, and refuses training mode.
 """
 import math
+from typing import List, Optional
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from tgrip.registry import MODELS
+
+from .replace_modules import replace_modules
 
 __all__ = ['FastGELUTanh', 'use_fast_gelu']
 
@@ -24,8 +31,9 @@ _C3 = _C1 * 0.044715
 
 @MODELS.register_module()
 class FastGELUTanh(nn.Module):
-    """GELU, tanh approximation: the sigmoid form above for float32 / float64 tensors with
-    gradients off; ``F.gelu(x, approximate='tanh')`` otherwise (training is unchanged).
+    """GELU, tanh approximation, for inference: the sigmoid form above for float32 / float64
+    tensors; ``F.gelu(x, approximate='tanh')`` for other dtypes (bf16 autocast). Eval mode
+    only, and without autograd (an input that requires gradients fails in the ``out=`` ops).
 
     Shapes: any -> the same.
     """
@@ -34,7 +42,11 @@ class FastGELUTanh(nn.Module):
     chunk = 1 << 18
 
     def forward(self, x: Tensor) -> Tensor:
-        if torch.is_grad_enabled() or x.dtype not in (torch.float32, torch.float64):
+        if self.training:
+            raise RuntimeError('FastGELUTanh is an inference module (made by '
+                               'tgrip.apis.optimize_for_inference): it does not run in training '
+                               'mode; train the plain model')
+        if x.dtype not in (torch.float32, torch.float64):
             return F.gelu(x, approximate='tanh')
         x = x.contiguous()
         out = torch.empty_like(x)
@@ -56,16 +68,16 @@ def _is_tanh_gelu(module: nn.Module) -> bool:
     return type(module).__name__ == 'GELUTanh' and type(module).__module__.startswith('timm.')
 
 
-def use_fast_gelu(module: nn.Module) -> int:
-    """Turn every tanh GELU inside ``module`` (``nn.GELU(approximate='tanh')``, timm's
-    ``GELUTanh``) into a :class:`FastGELUTanh`, in place (they have no parameters).
+def _fast_or_none(module: nn.Module) -> Optional[FastGELUTanh]:
+    return FastGELUTanh().train(module.training) if _is_tanh_gelu(module) else None
+
+
+def use_fast_gelu(module: nn.Module) -> List[str]:
+    """Replace every tanh GELU inside ``module`` (``nn.GELU(approximate='tanh')``, timm's
+    ``GELUTanh``) by a new :class:`FastGELUTanh`, in place (they have no parameters;
+    ``module`` itself is not replaced).
 
     Returns:
-        int: how many were converted.
+        list[str]: the names of the replaced modules.
     """
-    count = 0
-    for sub in module.modules():
-        if _is_tanh_gelu(sub):
-            sub.__class__ = FastGELUTanh
-            count += 1
-    return count
+    return replace_modules(module, _fast_or_none)

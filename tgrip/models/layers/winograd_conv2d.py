@@ -1,4 +1,4 @@
-"""3x3 convolutions through NNPACK's Winograd kernels at inference on a CPU.
+"""3x3 convolutions through NNPACK's Winograd kernels, for inference on a CPU.
 
 PyTorch's CPU convolutions run on oneDNN, whose Winograd algorithm exists for AVX-512 machines
 only; on an AVX2 CPU a 3x3 convolution is a direct / GEMM convolution (9 multiply-adds per
@@ -6,27 +6,30 @@ tap). PyTorch also ships NNPACK (``torch.backends.nnpack``), whose F(6x6, 3x3) W
 transform needs about a quarter of the multiplications, but ATen's convolution dispatch does
 not choose it here (under torch.profiler a 3x3 convolution of batch 1, 15 or 16 ran oneDNN or
 ATen's slow convolution). :class:`WinogradConv2d` calls it directly
-(``torch._nnpack_spatial_convolution``)
-where it applies and is an ordinary ``nn.Conv2d`` everywhere else.
+(``torch._nnpack_spatial_convolution``).
 
-Where it applies (checked on every call, so one model serves training, GPUs and bf16): float32
-CPU tensors with gradients off (``torch.no_grad`` / ``inference_mode``, as the test loops and
-the streaming predictor run), a non-empty 4-D input; the layer itself must be
-3x3, stride 1, dilation 1, one group, zero padding below the kernel size
-(:func:`winograd_eligible`, tested once when a model is converted with
-:func:`use_winograd_convs`).
+A :class:`WinogradConv2d` is made from a loaded ``nn.Conv2d`` (:meth:`WinogradConv2d.from_conv`,
+the same parameter tensors) by :func:`use_winograd_convs`, which
+``tgrip.apis.optimize_for_inference(model, winograd=True)`` runs on a model whose weights are
+loaded. It is an inference module: in training mode it refuses to run. NNPACK runs for float32
+CPU tensors outside autocast and a non-empty 4-D input; elsewhere (a GPU, bf16 autocast,
+float64, an empty batch, a CPU without NNPACK) the layer is the ordinary convolution. Eligible
+layers: 3x3, stride 1, dilation 1, one group, zero padding below the kernel size
+(:func:`winograd_eligible`).
 
 Accuracy: Winograd reorders the arithmetic; against a float64 convolution its largest error is
 a few 1e-5 of the output's standard deviation where oneDNN's is about 2e-5 (a 384-channel
 3x3 convolution of a 200 x 200 map). The equality of a converted model with the plain one,
 within a stated tolerance, is a test (tests/test_models/test_winograd_conv2d.py).
 """
-from typing import Tuple
+from typing import List, Optional, Tuple
 
 import torch
 from torch import Tensor, nn
 
 from tgrip.registry import MODELS
+
+from .replace_modules import replace_modules
 
 __all__ = ['WinogradConv2d', 'winograd_eligible', 'use_winograd_convs', 'nnpack_available',
            'nnpack_convolution']
@@ -59,10 +62,9 @@ def nnpack_convolution(x: Tensor, weight: Tensor, bias, padding) -> Tensor:
 
 
 def winograd_eligible(conv: nn.Module) -> bool:
-    """Whether a layer is a plain 3x3 / stride 1 / dilation 1 / one-group ``nn.Conv2d`` (or
-    one of ours: :class:`WinogradConv2d` and its subclasses) with zero padding of at most 2 (any
-    other subclass, with its own ``forward``, is left alone)."""
-    if not (type(conv) is nn.Conv2d or isinstance(conv, WinogradConv2d)):
+    """Whether a layer is a plain ``nn.Conv2d`` (not a subclass, which has its own
+    ``forward``) of kernel 3x3, stride 1, dilation 1, one group and zero padding of at most 2."""
+    if type(conv) is not nn.Conv2d:
         return False
     return (tuple(conv.kernel_size) == (3, 3) and _pair(conv.stride) == (1, 1)
             and _pair(conv.dilation) == (1, 1) and conv.groups == 1
@@ -72,39 +74,56 @@ def winograd_eligible(conv: nn.Module) -> bool:
 
 @MODELS.register_module()
 class WinogradConv2d(nn.Conv2d):
-    """``nn.Conv2d`` (3x3, stride 1) whose CPU float32 inference runs NNPACK's Winograd
-    convolution; the same parameters, state-dict keys and results within float error.
+    """A 3x3 / stride-1 convolution for inference whose CPU float32 calls run NNPACK's
+    Winograd convolution (the ordinary one elsewhere, see the module docstring); results equal
+    the ordinary convolution's within float error. Build it with :meth:`from_conv`.
 
-    Shapes: ``(B, C_in, H, W) -> (B, C_out, H, W)`` (with the layer's padding, usually 1).
+    Shapes: ``(B, C_in, H, W) -> (B, C_out, H', W')`` (the layer's padding, usually 1: H, W).
     """
 
-    def _use_nnpack(self, x: Tensor) -> bool:
-        if x.device.type != 'cpu' or x.dtype != torch.float32 or x.dim() != 4 \
-                or x.numel() == 0:  # NNPACK fails on an empty batch
-            return False
-        if not nnpack_available():  # e.g. a converted model moved to a CPU without AVX2
-            return False
-        if self.weight.dtype != torch.float32 or torch.is_autocast_enabled('cpu'):
-            return False
-        if torch.is_grad_enabled():
-            return False  # training (frozen parts too): the ordinary convolution
-        return True
+    @classmethod
+    def from_conv(cls, conv: nn.Conv2d) -> 'WinogradConv2d':
+        """A new layer on the parameter tensors of ``conv`` (shared, not copied), in its mode.
+
+        Raises:
+            ValueError: ``conv`` is not :func:`winograd_eligible`.
+        """
+        if not winograd_eligible(conv):
+            raise ValueError(f'WinogradConv2d.from_conv: not a 3x3 / stride-1 / one-group '
+                             f'zero-padded nn.Conv2d: {conv}')
+        layer = cls(conv.in_channels, conv.out_channels, 3, padding=conv.padding,
+                    bias=conv.bias is not None, device='meta')  # no storage for the weights
+        layer.weight = conv.weight
+        layer.bias = conv.bias
+        return layer.train(conv.training)
+
+    def _nnpack_applies(self, x: Tensor) -> bool:
+        return (x.device.type == 'cpu' and x.dtype == torch.float32 and x.dim() == 4
+                and x.numel() > 0  # NNPACK fails on an empty batch
+                and self.weight.dtype == torch.float32
+                and not torch.is_autocast_enabled('cpu')
+                and nnpack_available())  # e.g. a converted model moved to a CPU without AVX2
 
     def forward(self, x: Tensor) -> Tensor:
-        if not self._use_nnpack(x):
-            return super().forward(x)
+        if self.training:
+            raise RuntimeError('WinogradConv2d is an inference layer (made by '
+                               'tgrip.apis.optimize_for_inference): it does not run in training '
+                               'mode; train the plain model')
+        if not self._nnpack_applies(x):
+            return self._conv_forward(x, self.weight, self.bias)
         return nnpack_convolution(x, self.weight, self.bias, self.padding)
 
 
-def use_winograd_convs(module: nn.Module) -> int:
-    """Turn every eligible ``nn.Conv2d`` inside ``module`` into a :class:`WinogradConv2d` in
-    place (same parameters and buffers; only the class changes).
+def _winograd_or_none(module: nn.Module) -> Optional[WinogradConv2d]:
+    return WinogradConv2d.from_conv(module) if winograd_eligible(module) else None
 
-    A :class:`~tgrip.models.layers.BNFoldedConv2d` (:func:`~tgrip.models.layers.fold_batch_norms`)
-    that is eligible keeps its class and has its NNPACK path switched on (``nnpack = True``).
+
+def use_winograd_convs(module: nn.Module) -> List[str]:
+    """Replace every eligible ``nn.Conv2d`` inside ``module`` by a :class:`WinogradConv2d` on
+    the same parameters (new instances, in place; ``module`` itself is not replaced).
 
     Returns:
-        int: how many layers were converted.
+        list[str]: the names of the replaced layers.
 
     Raises:
         RuntimeError: this PyTorch has no NNPACK, or it does not run on this CPU.
@@ -112,15 +131,5 @@ def use_winograd_convs(module: nn.Module) -> int:
     if not nnpack_available():
         raise RuntimeError('WinogradConv2d needs NNPACK (torch.backends.nnpack.is_available() '
                            'is False here: a PyTorch built without it, or a CPU without AVX2 / '
-                           'NEON); set model.test_cfg.winograd=False')
-    from .bn_folded_conv2d import BNFoldedConv2d  # here: that module imports this one
-    count = 0
-    for sub in module.modules():
-        if type(sub) is nn.Conv2d and winograd_eligible(sub):
-            sub.__class__ = WinogradConv2d
-            count += 1
-        elif isinstance(sub, BNFoldedConv2d) and winograd_eligible(sub) and not sub.nnpack:
-            sub.nnpack = True
-            count += 1
-    return count
-
+                           'NEON); leave winograd out of the inference optimisation')
+    return replace_modules(module, _winograd_or_none)

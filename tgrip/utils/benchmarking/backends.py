@@ -9,8 +9,9 @@ import time
 __all__ = ['bench_backends', 'BENCH_BACKENDS']
 
 BENCH_BACKENDS = ('torch', 'torch-rewrites', 'onnxruntime', 'openvino', 'openvino-bf16')
-# 'torch-rewrites': eager PyTorch with the CPU inference rewrites of test_cfg
-EAGER_REWRITES = dict(winograd=True, fold_bn=True, fast_gelu=True)
+# 'torch-rewrites': eager PyTorch optimised with every CPU inference rewrite
+# (tgrip.apis.optimize_for_inference, --optimize all)
+EAGER_REWRITES = dict(fold_bn=True, winograd=True, fast_gelu=True)
 MODES = ('network', 'streaming')
 
 
@@ -53,9 +54,8 @@ def _row(config, cfg_options, backend, mode, ckpt, graph_dirs, warmup, repeats, 
     from tgrip.utils.config_loading import load_config
     torch.set_num_threads(threads)
     cfg = load_config(config, cfg_options)
-    if backend == 'torch-rewrites':
-        cfg.model.test_cfg = dict(cfg.model.get('test_cfg') or {}, **EAGER_REWRITES)
-    model = init_model(cfg, ckpt, 'cpu')
+    model = init_model(cfg, ckpt, 'cpu',
+                       optimize=EAGER_REWRITES if backend == 'torch-rewrites' else None)
     inputs, source = _preprocessed(cfg, model)
     imgs = inputs['imgs']
     img_shape = tuple(imgs.shape[-2:])

@@ -163,10 +163,9 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     adds the rows of a copy whose deformable attentions sample with ``grid_sample``
     (:func:`grid_sample_twin`, the exported graphs' formulation); ``winograd`` adds the rows
     of a copy with its 3x3 convolutions on NNPACK's Winograd kernels
-    (:func:`tgrip.models.layers.use_winograd_convs`, what ``test_cfg.winograd=True`` does);
-    ``fast_cpu`` those of a copy with all three CPU inference rewrites (``test_cfg`` winograd,
-    fold_bn and fast_gelu: also :func:`~tgrip.models.layers.fold_batch_norms` and
-    :func:`~tgrip.models.layers.use_fast_gelu`).
+    (:func:`tgrip.apis.optimize_for_inference` with ``winograd`` alone); ``fast_cpu`` those of
+    a copy with all three CPU inference rewrites (``fold_bn``, ``winograd``, ``fast_gelu``:
+    ``--optimize all``).
     Every ratio is to the eager ``network`` row of the same precision.
     """
     import contextlib
@@ -203,16 +202,14 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     if reference:
         variants.append(('grid_sample attention', grid_sample_twin(cfg, model),
                          contextlib.nullcontext))
+    if winograd or fast_cpu:
+        from tgrip.apis import optimize_for_inference
     if winograd:
-        from tgrip.models.layers import use_winograd_convs
-        fast = copy.deepcopy(model)
-        use_winograd_convs(fast)
+        fast = optimize_for_inference(copy.deepcopy(model), fold_bn=False, winograd=True)
         variants.append(('winograd', fast, contextlib.nullcontext))
     if fast_cpu:
-        from tgrip.models.tgrip import INFERENCE_REWRITES
-        fast = copy.deepcopy(model)
-        for _, convert in INFERENCE_REWRITES:  # what TGRIP does with all test_cfg switches on
-            convert(fast)
+        fast = optimize_for_inference(copy.deepcopy(model), fold_bn=True, winograd=True,
+                                      fast_gelu=True)
         variants.append(('fast cpu', fast, contextlib.nullcontext))
     if compiled:
         variants.append(('compiled', compile_model(copy.deepcopy(model)),
