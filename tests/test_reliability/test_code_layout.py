@@ -27,7 +27,6 @@ TEMPORARY_LONG_FILES = {
     'tgrip/models/layers/ms_deform_attn.py',
     'tgrip/models/utils/official_checkpoint.py',
     'tgrip/utils/checkpoint.py',
-    'tgrip/models/tgrip.py',
 }
 
 # The floors of tgrip, bottom first. A unit is the package root ('tgrip': tgrip/__init__.py) or
