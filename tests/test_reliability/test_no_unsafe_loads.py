@@ -34,7 +34,7 @@ NUMPY_LOAD = ('numpy.load', )
 # the safe loaders: the only places allowed to make these calls
 ALLOWED = {
     ('tgrip/utils/safe_pickle.py', 'pickle.Unpickler'),
-    ('tgrip/utils/checkpoint.py', 'torch.load'),
+    ('tgrip/utils/checkpoint/safe_load.py', 'torch.load'),
 }
 
 

@@ -11,7 +11,7 @@ from mmengine.hooks import Hook
 from mmengine.model import is_model_wrapper
 
 from tgrip.registry import HOOKS
-from tgrip.utils.atomic_local_backend import BACKEND_NAME
+from tgrip.utils.checkpoint.atomic_local_backend import BACKEND_NAME
 from tgrip.utils.checkpoint import (CheckpointMismatchError, check_finite_checkpoint,
                                     check_state_dict_coverage, to_safe_checkpoint)
 

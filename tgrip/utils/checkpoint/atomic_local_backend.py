@@ -11,7 +11,7 @@ from typing import Union
 
 from mmengine.fileio.backends import LocalBackend, register_backend
 
-from .atomic_write import atomic_write_bytes
+from ..atomic_write import atomic_write_bytes
 
 __all__ = ['AtomicLocalBackend', 'BACKEND_NAME']
 
