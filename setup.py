@@ -24,7 +24,7 @@ setup(
     long_description=open(osp.join(HERE, 'README.md')).read(),
     long_description_content_type='text/markdown',
     packages=find_packages(include=['tgrip', 'tgrip.*']),
-    package_data={'tgrip.testing': ['data/*.tsv']},
+    package_data={'tgrip.official': ['data/*.tsv', 'data/*.npz', 'data/*.md']},
     python_requires='>=3.9',
     install_requires=read_requirements('runtime.txt'),
     extras_require={'tests': read_requirements('tests.txt'),

@@ -55,7 +55,7 @@ RUN_BY_TESTS = {
     r'python tools/stream\.py \S+ \S+ --scene \S+ --backend ': (
         'tests/test_deployment/test_backend_tools.py', 'test_stream_tool_on_the_streaming_graphs'),
     r'python tools/model_converters/check_official_parity\.py ': (
-        'tests/test_models/test_official_parity.py',
+        'tests/test_official/test_official_parity.py',
         'test_stage_parity_with_the_authors_forward_long_and_short'),
 }
 # (page, command regular expression) -> the stored output the command must print again

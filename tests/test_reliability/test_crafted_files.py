@@ -130,11 +130,11 @@ def test_crafted_info_file_is_refused_by_every_reader(tmp_path):
 
 
 def test_crafted_checkpoint_is_refused_by_every_reader(tmp_path):
+    """Every checkpoint reader refuses the file unrun (the authors' Lightning reader:
+    tests/test_official/test_official_reader.py)."""
     marker = tmp_path / 'ran'
     bad = malicious_checkpoint(tmp_path / 'evil.pth', marker)
     from tgrip.apis.inference import load_model_weights
-    from tgrip.models.utils.official_checkpoint import (OfficialCheckpointError,
-                                                        read_lightning_state_dict)
     from tgrip.utils.checkpoint import load_local_checkpoint
     readers = {
         'safe_torch_load': (lambda: safe_torch_load(bad), UnsafeCheckpointError),
@@ -144,8 +144,6 @@ def test_crafted_checkpoint_is_refused_by_every_reader(tmp_path):
                                              UnsafeCheckpointError),
         'apis.load_model_weights': (lambda: load_model_weights(torch.nn.Linear(1, 1), bad),
                                     UnsafeCheckpointError),
-        'authors\' Lightning reader': (lambda: read_lightning_state_dict(bad),
-                                       OfficialCheckpointError),
     }
     for name, (read, error) in readers.items():
         with pytest.raises(error):

@@ -9,7 +9,10 @@ unpickler call it. Every loader here resolves globals through this module only:
 - for info files: ``_codecs.encode`` (bytes in protocol 0-2 pickles) and plain containers;
 - for checkpoints: inert stand-ins for the parts of old mmengine checkpoints that named
   ``builtins.getattr`` (history buffers, scheduler annealing functions); see
-  :mod:`tgrip.utils.checkpoint`.
+  :mod:`tgrip.utils.checkpoint.safe_form`;
+- for the authors' PyTorch-Lightning checkpoints (:mod:`tgrip.official.reader`): inert
+  stand-ins for the hyper-parameter and callback containers stored beside the tensors
+  (:data:`INERT_GLOBAL_PREFIXES`, :func:`inert_globals`); any other global is refused.
 
 None of these runs code of the file's choosing.
 """
@@ -17,12 +20,13 @@ import builtins
 import codecs
 import collections
 import pickle
-from typing import Any, Dict, List, Tuple
+from typing import Any, Dict, Iterable, List, Tuple
 
 import numpy as np
 
-__all__ = ['numpy_globals', 'checkpoint_globals', 'pickle_globals', 'Dropped', 'DROPPED',
-           'LegacyHistoryBuffer', 'LegacySchedulerRef']
+__all__ = ['numpy_globals', 'checkpoint_globals', 'pickle_globals', 'inert_globals',
+           'INERT_GLOBAL_PREFIXES', 'Dropped', 'DROPPED', 'LegacyHistoryBuffer',
+           'LegacySchedulerRef', 'InertStandIn']
 
 
 class Dropped:
@@ -123,3 +127,54 @@ def pickle_globals() -> Dict[str, Any]:
             out[f'builtins.{kind}'] = out[f'__builtin__.{kind}'] = getattr(builtins, kind)
         _PICKLE = out
     return dict(_PICKLE)
+
+
+# Globals tolerated (as inert stand-ins) outside the tensors of a Lightning checkpoint: the
+# containers of hyper-parameters and callback states. Their real code is never imported or run.
+INERT_GLOBAL_PREFIXES = (
+    'omegaconf.', 'functools.partial', 'torch.optim.', 'typing.', 'pathlib.', 'argparse.Namespace',
+    'collections.', 'lightning.', 'lightning_fabric.', 'pytorch_lightning.', 'hydra.',
+    'numpy.core.multiarray.scalar', 'numpy._core.multiarray.scalar', 'numpy.dtype',
+    'numpy.dtypes.', 'numpy.core.multiarray._reconstruct', 'numpy._core.multiarray._reconstruct',
+    'numpy.ndarray', 'builtins.set', 'builtins.frozenset', 'builtins.slice', 'datetime.',
+    'tgrip.', 'torchmetrics.', 'enum.',
+)
+
+
+class InertStandIn:
+    """Stand-in for a tolerated non-tensor global: accepts any construction or state, keeps
+    none of it and never calls the original."""
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def __call__(self, *args, **kwargs):
+        return InertStandIn()
+
+    def __setstate__(self, state):
+        pass
+
+    def __setitem__(self, key, value):
+        pass
+
+    def append(self, value):
+        pass
+
+    def extend(self, values):
+        pass
+
+
+def inert_globals(names: Iterable[str]) -> Tuple[List[Tuple[Any, str]], List[str]]:
+    """The globals a foreign checkpoint names (``torch.serialization.
+    get_unsafe_globals_in_checkpoint``), split by :data:`INERT_GLOBAL_PREFIXES`.
+
+    Returns:
+        tuple: (``(stand-in class, 'module.name')`` for every name, to pass as
+        ``safe_torch_load(extra_allowed=...)``; the names outside the prefixes, which the caller
+        must refuse). The stand-ins replace the allowlist's entries of the same name: a real
+        numpy constructor fed a stand-in argument would crash in C.
+    """
+    names = list(names)
+    refused = [n for n in names if not n.startswith(INERT_GLOBAL_PREFIXES)]
+    stand_ins = [(type(n.rsplit('.', 1)[-1], (InertStandIn, ), {}), n) for n in names]
+    return stand_ins, refused

@@ -5,11 +5,13 @@
 
 Builds the rule checkpoint (every tensor a function of its key and shape, ``--salt`` added to the
 seeds) in the authors' Lightning layout, converts it with the converter
-(``tools/model_converters/tgrip_official_to_mmengine.py``), loads it into CONFIG's model and runs
-it on the rule images (``--phase``) and the fixture's camera / ego geometry. Prints per fixture
-tensor ``max |ours - theirs| / std(theirs)`` and, as its last line, one flat JSON object
-``{"<tensor>": value, ...}`` (null = not produced). Exit status 1 if any value exceeds 1e-4 or is
-missing. The fixture must come from the same salt and phase (its JSON summary says which).
+(``tools/model_converters/tgrip_official_to_mmengine.py``) and loads it into CONFIG's model
+(``tgrip.official.rule_model``), then runs it on the rule images (``--phase``) and the fixture's
+camera / ego geometry. Prints per fixture tensor ``max |ours - theirs| / std(theirs)`` and, as
+its last line, one flat JSON object ``{"<tensor>": value, ...}`` (null = not produced). Exit
+status 1 if any value exceeds 1e-4 or is missing. The fixture must come from the same salt and
+phase (its JSON summary says which); the stored ones (salt 0, phase 0):
+``tgrip/official/data/official_probes_{long,short}.npz``.
 
 ``--backend onnxruntime|openvino`` exports the loaded model (full window, no semantic head,
 the fixture's image size; tools/deployment/export_onnx.py) and checks the runtime's outputs
@@ -18,21 +20,15 @@ and no semantic head, so the other tensors are not compared), same tolerance and
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting before torch loads)
 import argparse
-import functools
 import json
-import os.path as osp
 import sys
 import tempfile
 import time
 
 import torch
 
-from tgrip.models.utils.official_checkpoint import (OfficialCheckpointError,
-                                                    build_model_from_config,
-                                                    convert_official_checkpoint)
-from tgrip.testing.official_parity import (fixture_inputs, load_probe_fixture, probe_errors,
-                                           rule_images, rule_state_dict, run_probes)
-from tgrip.utils.checkpoint import safe_torch_load
+from tgrip.official import (OfficialCheckpointError, fixture_inputs, load_probe_fixture,
+                            probe_errors, rule_images, rule_model, run_probes)
 
 TOLERANCE = 1e-4
 # the fixture tensors an exported graph produces (network outputs without the semantic head)
@@ -43,7 +39,9 @@ def parse_args(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0], allow_abbrev=False)
     parser.add_argument('config', help='an official config, e.g. '
                         'configs/official/tgrip_official_clipb16_long.py')
-    parser.add_argument('--fixture', required=True, help='official_outputs_<range>.npz')
+    parser.add_argument('--fixture', required=True,
+                        help='official_outputs_<range>.npz; the stored ones: '
+                        'tgrip/official/data/official_probes_{long,short}.npz')
     parser.add_argument('--salt', type=int, default=0, help='seed offset of the rule weights')
     parser.add_argument('--phase', type=float, default=0.0, help='phase of the rule images')
     parser.add_argument('--threads', type=int, default=None, help='torch intra-op threads')
@@ -86,26 +84,11 @@ def main(argv=None) -> int:
         if key in fixture['meta'] and float(fixture['meta'][key]) != float(ours):
             print(f'warning: the fixture was made with {key}={fixture["meta"][key]}, this run '
                   f'uses {ours}: expect no agreement', file=sys.stderr)
-    model = build_model_from_config(args.config, semantic_dim=512)
-    semantic_dim = None
-    if model.semantic_head is not None:
-        semantic_dim = model.semantic_head.out_layer.out_channels
-    with tempfile.TemporaryDirectory() as tmp:
-        src, dst = osp.join(tmp, 'rule.ckpt'), osp.join(tmp, 'rule.pth')
-        # Lightning layout, with a hyper-parameter object as their files carry
-        torch.save(dict(state_dict=rule_state_dict(salt=args.salt, semantic_dim=semantic_dim),
-                        epoch=0, hyper_parameters=dict(
-                            optimizer=functools.partial(torch.optim.AdamW, lr=3e-4))), src)
-        try:
-            convert_official_checkpoint(src, dst, args.config)
-        except OfficialCheckpointError as err:
-            print(f'error: {err}', file=sys.stderr)
-            return 1
-        state = safe_torch_load(dst, map_location='cpu')['state_dict']
-    del model
-    model = build_model_from_config(args.config, semantic_dim)
-    model.load_state_dict(state, strict=False)
-    model.eval()
+    try:
+        model = rule_model(args.config, args.salt)
+    except OfficialCheckpointError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 1
     img_h, img_w = (int(s) for s in fixture['meta']['img'])
     num_frames, num_cams = fixture['inputs']['rots'].shape[1:3]
     images = rule_images(num_frames, num_cams, img_h, img_w, args.phase)

@@ -22,8 +22,7 @@ import json
 import sys
 from collections import Counter
 
-from tgrip.models.utils.official_checkpoint import (OfficialCheckpointError,
-                                                    convert_official_checkpoint)
+from tgrip.official import OfficialCheckpointError, convert_official_checkpoint
 
 
 def parse_args(argv=None):

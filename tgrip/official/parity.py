@@ -1,10 +1,10 @@
 """Parity of the official compatibility model with the authors' own forward.
 
-The reference is a probe fixture (``official_outputs_<range>.npz``): what the authors' model
-computed from rule-defined weights and inputs, sampled at fixed flat indices of every stage's
-output. This module rebuilds those weights and inputs from the same rules (so no checkpoint is
-stored anywhere), runs our model on them and measures, per fixture tensor,
-``max |ours[idx] - theirs| / std(theirs)``.
+The reference is a probe fixture (``official_outputs_<range>.npz``; the stored ones:
+:data:`PROBE_FIXTURES`, ``data/README.md``): what the authors' model computed from rule-defined
+weights and inputs, sampled at fixed flat indices of every stage's output. This module rebuilds
+those weights and inputs from the same rules (so no checkpoint is stored anywhere), runs our
+model on them and measures, per fixture tensor, ``max |ours[idx] - theirs| / std(theirs)``.
 
 The rules (re-implemented here from their specification):
     * weights: each tensor a pure function of its key and shape, seeded by ``crc32(key) + salt``;
@@ -19,8 +19,10 @@ egoTin_to_seq, future_egomotion) and, per probed tensor, ``<name>.shape`` / ``.i
 the per-tensor std comes from ``<name>.std`` or the JSON summary beside the file
 (``official_parity_<range>.json``).
 """
+import functools
 import json
 import os.path as osp
+import tempfile
 import zlib
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -29,13 +31,19 @@ import torch
 from torch import Tensor
 
 from tgrip.geometry.egomotion import pose_vec_to_mat
+from tgrip.utils.checkpoint import safe_torch_load
+from .converter import build_model_from_config, convert_official_checkpoint
 
-__all__ = ['MANIFEST', 'read_manifest', 'rule_tensor', 'rule_state_dict', 'rule_images',
-           'load_probe_fixture', 'fixture_inputs', 'run_probes', 'probe_errors',
-           'DERIVED_BUFFERS']
+__all__ = ['MANIFEST', 'PROBE_FIXTURES', 'read_manifest', 'rule_tensor', 'rule_state_dict',
+           'rule_images', 'rule_model', 'load_probe_fixture', 'fixture_inputs', 'run_probes',
+           'probe_errors', 'DERIVED_BUFFERS']
 
+DATA_DIR = osp.join(osp.dirname(osp.abspath(__file__)), 'data')
 # every key / shape / dtype of the authors' long-range checkpoint with the 512-d semantic head
-MANIFEST = osp.join(osp.dirname(__file__), 'data', 'official_state_dict.tsv')
+MANIFEST = osp.join(DATA_DIR, 'official_state_dict.tsv')
+# the stored probe fixtures of the authors' forward, per range (salt 0, phase 0, 224x400)
+PROBE_FIXTURES = {rng: osp.join(DATA_DIR, f'official_probes_{rng}.npz')
+                  for rng in ('long', 'short')}
 # buffers their model computes from its config (not in a converted checkpoint)
 DERIVED_BUFFERS = ('coord_selector.dense_vox_coords', 'coord_selector.dense_vox_idx')
 
@@ -102,6 +110,41 @@ def rule_images(t: int = 3, n: int = 6, h: int = 224, w: int = 400, phase: float
     a = 2 * np.pi * (x * (1 + ni % 3) + y * (1 + ci)) + 0.7 * ti + 0.3 * ni + phase
     b = 2 * np.pi * 5 * x * y + ci + 0.1 * ni
     return (0.8 * torch.sin(a) + 0.2 * torch.cos(b)).float()[None]
+
+
+def rule_model(config: str, salt: int = 0) -> torch.nn.Module:
+    """The model of an official ``config`` with the rule weights, loaded the way a released
+    file is: saved in the authors' Lightning layout (with a hyper-parameter object beside the
+    tensors, as their files carry), converted by :func:`convert_official_checkpoint` against
+    ``config`` and read back weights-only.
+
+    Args:
+        config (str): an official config (``configs/official/``); its semantic head, if any,
+            sets the width of the rule head.
+        salt (int): added to every seed of the rule weights.
+
+    Returns:
+        torch.nn.Module: the model in eval mode.
+
+    Raises:
+        OfficialCheckpointError: the rule checkpoint does not fit ``config``.
+    """
+    model = build_model_from_config(config, semantic_dim=512)
+    semantic_dim = None
+    if model.semantic_head is not None:
+        semantic_dim = model.semantic_head.out_layer.out_channels
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = osp.join(tmp, 'rule.ckpt'), osp.join(tmp, 'rule.pth')
+        # Lightning layout, with a hyper-parameter object as their files carry
+        torch.save(dict(state_dict=rule_state_dict(salt=salt, semantic_dim=semantic_dim),
+                        epoch=0, hyper_parameters=dict(
+                            optimizer=functools.partial(torch.optim.AdamW, lr=3e-4))), src)
+        convert_official_checkpoint(src, dst, config)
+        state = safe_torch_load(dst, map_location='cpu')['state_dict']
+    del model
+    model = build_model_from_config(config, semantic_dim)
+    model.load_state_dict(state, strict=False)
+    return model.eval()
 
 
 def load_probe_fixture(path: str) -> dict:

@@ -1,7 +1,7 @@
 """The authors' checkpoints: conversion, refusal of bad files, and stage-by-stage parity.
 
-The parity reference (tests/data/official_parity/, see its README) holds what the authors' own
-model computed from rule-defined weights (tgrip.testing.official_parity: every tensor a function
+The parity reference (tgrip/official/data/, see its README) holds what the authors' own
+model computed from rule-defined weights (tgrip.official.parity: every tensor a function
 of its key and shape; nothing is stored) at 4096 probe positions of every stage's output.
 """
 import functools
@@ -14,16 +14,12 @@ import sys
 import pytest
 import torch
 
-from tgrip.models.utils.official_checkpoint import (OfficialCheckpointError,
-                                                    build_model_from_config,
-                                                    check_against_model,
-                                                    convert_official_checkpoint,
-                                                    convert_official_state_dict)
-from tgrip.testing.official_parity import (fixture_inputs, load_probe_fixture, probe_errors,
-                                           rule_images, rule_state_dict, run_probes)
+from tgrip.official import (PROBE_FIXTURES, OfficialCheckpointError, build_model_from_config,
+                            check_against_model, convert_official_checkpoint,
+                            convert_official_state_dict, fixture_inputs, load_probe_fixture,
+                            probe_errors, rule_images, rule_state_dict, run_probes)
 
 REPO = osp.dirname(osp.dirname(osp.dirname(osp.abspath(__file__))))
-DATA = osp.join(REPO, 'tests', 'data', 'official_parity')
 CFG = {('b16', 'long'): 'configs/official/tgrip_official_clipb16_long.py',
        ('b16', 'short'): 'configs/official/tgrip_official_clipb16_short.py',
        ('l14', 'long'): 'configs/official/tgrip_official_clipl14_long.py'}
@@ -163,7 +159,7 @@ def test_stage_parity_with_the_authors_forward_long_and_short():
     state, _ = convert_official_state_dict(rule_state_dict())
     cache = {}
     for rng, with_semantic in (('long', True), ('short', False)):
-        fixture = load_probe_fixture(osp.join(DATA, f'official_probes_{rng}.npz'))
+        fixture = load_probe_fixture(PROBE_FIXTURES[rng])
         model = build_model_from_config(CFG[('b16', rng)], 512 if with_semantic else None)
         model.load_state_dict({k: v for k, v in state.items()
                                if with_semantic or not k.startswith('semantic_head.')},

@@ -7,7 +7,7 @@ import sys
 import torch
 
 from conftest import REPO_ROOT
-from tgrip.testing.official_parity import rule_state_dict
+from tgrip.official import rule_state_dict
 
 CONVERTER = osp.join(REPO_ROOT, 'tools', 'model_converters', 'tgrip_official_to_mmengine.py')
 TEST = osp.join(REPO_ROOT, 'tools', 'test.py')
