@@ -25,8 +25,6 @@ SIZED = ('tgrip', 'tools', 'projects')
 # the limit, so each entry goes with its split: this set only shrinks, and ends empty.
 TEMPORARY_LONG_FILES = {
     'tgrip/models/layers/ms_deform_attn.py',
-    'tgrip/models/utils/official_checkpoint.py',
-    'tgrip/utils/checkpoint.py',
 }
 
 # The floors of tgrip, bottom first. A unit is the package root ('tgrip': tgrip/__init__.py) or
@@ -54,7 +52,7 @@ FLOORS: Tuple[Tuple[str, ...], ...] = (
     # init_model, streaming, export, runtime backends
     ('tgrip.apis', ),
     # what tools/ measures and checks with: the benchmarks, the authors' forward parity
-    ('tgrip.benchmarking', 'tgrip.testing'),
+    ('tgrip.benchmarking', 'tgrip.official'),
 )
 FLOOR = {unit: level for level, units in enumerate(FLOORS) for unit in units}
 
