@@ -105,9 +105,9 @@ def parse_args(argv=None):
                         help='--model: peak memory and time of one training step, with and '
                         'without activation checkpointing (with_cp)')
     parser.add_argument('--gather-backward', action='store_true',
-                        help='--model: one training step with the deformable attention\'s '
-                        'gather backward (default and chunked) and with F.embedding_bag\'s '
-                        'own, interleaved over --repeats rounds')
+                        help='--model: one training step with each gather backward of the '
+                        'deformable attention (gather_backward auto, builtin = '
+                        'F.embedding_bag\'s own, chunked), interleaved over --repeats rounds')
     parser.add_argument('--threads', type=int, default=None,
                         help='torch intra-op threads (default: torch\'s); 1 gives stable CPU '
                         'figures on a shared machine')

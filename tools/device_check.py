@@ -72,6 +72,9 @@ def main(argv=None):
             acc.reset_peak_memory_stats(dev)
 
     cfg = load_config(args.config, args.cfg_options)
+    # the eval forward computes image features frame by frame, as the streaming predictor does
+    # (step 3 compares the two)
+    cfg.model.img_feats_per_frame = True
     torch.manual_seed(0)
     model = init_model(cfg, None, dev)
     cpu_model = copy.deepcopy(model).to('cpu')

@@ -14,8 +14,9 @@ from tgrip.apis import StreamingPredictor, init_model, load_model_weights, scene
 from tgrip.utils import UnsafeCheckpointError, resolve_config_refs
 
 DEMO_CFG = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
-# max |logit difference| streaming vs full window (the eval forward computes image features
-# frame by frame, so in practice the two agree bit for bit)
+# max |logit difference| streaming vs full window (the model is built with
+# img_feats_per_frame: its eval forward computes image features frame by frame, so in practice
+# the two agree bit for bit)
 TOL = 1e-5
 
 
@@ -24,6 +25,7 @@ def model_and_frames(demo_dataroot):
     cfg = resolve_config_refs(Config.fromfile(DEMO_CFG))
     for split in ('train', 'val', 'test'):
         cfg[f'{split}_dataloader'].dataset.data_root = demo_dataroot + '/'
+    cfg.model.img_feats_per_frame = True
     torch.manual_seed(0)
     model = init_model(cfg, None, 'cpu')
     frames = scene_frame_infos(cfg, None, split='val')
@@ -63,6 +65,45 @@ def test_stream_equals_full_window_over_a_scene(model_and_frames, demo_dataroot)
         assert torch.equal(pred.pred_segmentation, ref_sample.pred_segmentation), k
         assert pred.token == info['token'] and pred.pred_instance.shape[0] == 6
     assert int(pred.pred_instance.max()) > 0  # the comparison is not between empty maps
+
+
+def test_the_predictor_asks_for_frame_features_and_leaves_the_model_alone(model_and_frames,
+                                                                          monkeypatch):
+    """The predictor asks ``extract_img_feats(..., per_frame=True)`` and sets nothing on the
+    model; per_frame=True is one backbone call per frame (a window's features equal its
+    frames' own), the default follows ``img_feats_per_frame`` in eval mode only."""
+    model, frames = model_and_frames
+    before = {k: v for k, v in vars(model).items() if not k.startswith('_')}
+    predictor = StreamingPredictor(model)
+    assert {k: v for k, v in vars(model).items() if not k.startswith('_')} == before
+    asked = []
+    extract = model.extract_img_feats
+    monkeypatch.setattr(model, 'extract_img_feats',
+                        lambda imgs, per_frame=None: asked.append(per_frame) or
+                        extract(imgs, per_frame))
+    predictor(frames[0])
+    assert asked == [True]
+    monkeypatch.undo()
+    imgs = predictor.window_inputs(frames[:3])['imgs']
+    calls = []
+    trained = copy.deepcopy(model).train()  # its batch norms may update their statistics
+    hooks = [m.backbone.register_forward_hook(lambda m, i, o: calls.append(i[0].shape[0]))
+             for m in (model, trained)]
+    try:
+        with torch.no_grad():
+            window = model.extract_img_feats(imgs, per_frame=True)
+            frame = [model.extract_img_feats(imgs[:, t:t + 1]) for t in range(3)]
+            default = model.extract_img_feats(imgs)  # eval, img_feats_per_frame: per frame
+            assert calls == [6] * 9  # 3 frames of 6 images, three times
+            calls.clear()
+            model.extract_img_feats(imgs, per_frame=False)
+            trained.extract_img_feats(imgs)  # training: one call (batch-norm statistics)
+    finally:
+        for hook in hooks:
+            hook.remove()
+    assert calls == [18, 18]
+    for w, d, f in zip(window, default, zip(*frame)):
+        assert torch.equal(w, torch.cat(f, 1)) and torch.equal(w, d)
 
 
 def test_frame_pipeline_matches_the_dataset(model_and_frames):

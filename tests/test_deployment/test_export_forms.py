@@ -75,16 +75,16 @@ def test_static_camera_plans_equal_the_sparse_plan(mask_invalid):
     value = torch.randn(1, 6, 4 * 8, 8, generator=gen, dtype=torch.float64)
     outs = {}
     for plan in ('sparse', 'packed', 'dense'):
-        for sampling in ('gather', 'grid_sample'):
+        for impl in ('gather', 'grid_sample'):
             torch.manual_seed(1)
             sca = SpatialCrossAttention(embed_dims=8, num_heads=2, num_z_anchors=8,
                                         dropout=0.0, mask_invalid_points=mask_invalid,
-                                        plan_mode=plan, sampling=sampling).double().eval()
+                                        plan_mode=plan, impl=impl).double().eval()
             perturb = torch.Generator().manual_seed(5)  # the same weights for every form
             with torch.no_grad():
                 for p in sca.parameters():
                     p.add_(0.3 * torch.randn(p.shape, generator=perturb, dtype=p.dtype))
-                outs[plan, sampling] = sca(query, value, [(4, 8)], ref, mask)
+                outs[plan, impl] = sca(query, value, [(4, 8)], ref, mask)
     for key, out in outs.items():
         torch.testing.assert_close(out, outs['sparse', 'gather'], atol=1e-10, rtol=0,
                                    msg=str(key))
@@ -117,7 +117,7 @@ def test_packed_plan_keeps_every_visible_pair_in_order_and_refuses_an_overflow()
         sca.plan(ref, mask)
 
 
-def test_grid_sample_sampling_equals_the_gather():
+def test_grid_sample_impl_equals_the_gather():
     gen = torch.Generator().manual_seed(0)
     attn = MSDeformAttn(embed_dims=8, num_heads=2, num_levels=2, num_points=3).double()
     with torch.no_grad():
@@ -127,10 +127,12 @@ def test_grid_sample_sampling_equals_the_gather():
     ref = torch.rand(2, 10, 2, generator=gen, dtype=torch.float64)
     value = torch.randn(2, 4 * 5 + 2 * 3, 8, generator=gen, dtype=torch.float64)
     shapes = [(4, 5), (2, 3)]
+    grid = MSDeformAttn(embed_dims=8, num_heads=2, num_levels=2, num_points=3,
+                        impl='grid_sample').double()
+    grid.load_state_dict(attn.state_dict())
     with torch.no_grad():
         fast = attn(query, ref, value, shapes)
-        attn.sampling_mode = 'grid_sample'
-        slow = attn(query, ref, value, shapes)
+        slow = grid(query, ref, value, shapes)
     torch.testing.assert_close(slow, fast, atol=1e-10, rtol=0)
-    with pytest.raises(ValueError, match='sampling'):
-        MSDeformAttn(embed_dims=8, num_heads=2, sampling='cuda')
+    with pytest.raises(ValueError, match='impl'):
+        MSDeformAttn(embed_dims=8, num_heads=2, impl='cuda')

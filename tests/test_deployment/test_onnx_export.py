@@ -44,8 +44,8 @@ def test_export_forms_equal_the_default_model(demo):
     enc = model.bev_encoder
     assert enc.pose_inverse == 'rigid' and model.semantic_head is None
     assert all(layer.cross_attn.plan_mode == 'packed' and layer.ffn_chunk is None
-               and layer.cross_attn.deformable_attention.sampling_mode == 'grid_sample'
-               and layer.self_attn.attn.sampling_mode == 'grid_sample' for layer in enc.layers)
+               and layer.cross_attn.deformable_attention.impl == 'grid_sample'
+               and layer.self_attn.attn.impl == 'grid_sample' for layer in enc.layers)
     assert demo['model'].bev_encoder.layers[0].cross_attn.plan_mode == 'sparse'
     with torch.no_grad():
         out = model._forward(demo['inputs'])

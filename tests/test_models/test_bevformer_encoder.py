@@ -364,18 +364,35 @@ def test_paper_config_sizes():
     np.testing.assert_allclose(enc._pillar_points.view(200, 200, 8, 4)[99, 99, 0, :2], [0, 0])
 
 
-def test_layer_chunked_feed_forward_equals_ffn():
-    """The inference feed-forward (chunks of queries through one hidden buffer) equals the
-    layer's nn.Sequential FFN, also when the query count is not a multiple of the chunk; with
-    autograd on, the Sequential itself runs (gradients flow)."""
+def test_layer_chunked_feed_forward_equals_ffn(monkeypatch):
+    """The eval-mode feed-forward (chunks of ``ffn_chunk`` queries) equals the layer's
+    nn.Sequential FFN, also when the query count is not a multiple of the chunk, with autograd
+    off and on (the same gradients); training mode runs the Sequential itself."""
     from tgrip.models.bev_encoders.bevformer_layer import BEVFormerLayer
     torch.manual_seed(0)
-    layer = BEVFormerLayer(embed_dims=16, num_heads=2, ffn_dims=32).eval()
-    layer.ffn_chunk = 7
+    # no dropout: training mode's Sequential then computes what eval mode does
+    layer = BEVFormerLayer(embed_dims=16, num_heads=2, ffn_dims=32, dropout=0.0,
+                           ffn_chunk=7).eval()
+    rows = []
+    addmm = torch.addmm
+    monkeypatch.setattr(torch, 'addmm', lambda *a, **k: rows.append(a[1].shape[0]) or
+                        addmm(*a, **k))
     query = torch.randn(2, 30, 16)
     with torch.no_grad():
         chunked = layer.feed_forward(query)
         torch.testing.assert_close(chunked, layer.ffn(query), rtol=1e-6, atol=1e-6)
-    query.requires_grad_()
-    layer.feed_forward(query).sum().backward()
-    assert query.grad is not None and query.grad.abs().sum() > 0
+    assert rows == [7, 7] * 8 + [4, 4]  # 60 rows: 8 chunks of 7 and one of 4, two products
+    grads = []
+    for train in (False, True):
+        rows.clear()
+        layer.train(train)
+        q = query.clone().requires_grad_()
+        layer.feed_forward(q).square().sum().backward()
+        grads.append(q.grad)
+        assert bool(rows) != train  # the chunks in eval mode, the Sequential in training
+    assert grads[0].abs().sum() > 0
+    torch.testing.assert_close(grads[0], grads[1], rtol=1e-6, atol=1e-6)
+    with pytest.raises(ValueError, match='ffn_chunk'):
+        BEVFormerLayer(embed_dims=16, num_heads=2, ffn_chunk=0)
+    with pytest.raises(ValueError, match="now called 'impl'"):
+        BEVFormerLayer(embed_dims=16, num_heads=2, self_attn_cfg=dict(sampling='grid_sample'))

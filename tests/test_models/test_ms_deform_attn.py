@@ -1,9 +1,11 @@
 """Multi-scale deformable attention: the pure-PyTorch core against a slow hand-written loop
-(bilinear interpolation per sample point), gradients, and the MSDeformAttn / MSDeformAttn3D
-modules."""
+(bilinear interpolation per sample point), gradients, the implementations of
+``ms_deform_attn(impl=...)`` and the MSDeformAttn / MSDeformAttn3D modules (their mode
+arguments: test_ms_deform_attn_modes.py)."""
 import copy
 import importlib
 import math
+import types
 
 import pytest
 import torch
@@ -13,8 +15,10 @@ from tgrip.models.layers import (MSDeformAttn, MSDeformAttn3D, ms_deform_attn,
 from tgrip.registry import MODELS
 
 # The package re-exports the function ``ms_deform_attn``, which shadows the submodule's name.
-msda_mod = importlib.import_module('tgrip.models.layers.ms_deform_attn')
-msda3d_mod = importlib.import_module('tgrip.models.layers.ms_deform_attn_3d')
+msda_mod = importlib.import_module('tgrip.models.layers.ms_deform_attn')  # the module class
+fn_mod = importlib.import_module('tgrip.models.layers.ms_deform_attn_function')
+gather_mod = importlib.import_module('tgrip.models.layers.ms_deform_attn_gather')
+ref_mod = importlib.import_module('tgrip.models.layers.ms_deform_attn_reference')
 
 SHAPES = [(3, 4), (2, 3)]  # (H, W) per level; non-square on purpose
 
@@ -122,10 +126,23 @@ def test_cpu_never_dispatches_to_mmcv(monkeypatch):
         def apply(*args):
             raise AssertionError('mmcv kernel must not be used for CPU tensors')
 
-    monkeypatch.setattr(msda_mod, '_MMCV_FUNCTION', Boom)
+    monkeypatch.setattr(fn_mod, 'mmcv_kernel', lambda: Boom)
     value, locs, weights = random_inputs()
     torch.testing.assert_close(ms_deform_attn(value, SHAPES, locs, weights),
                                ms_deform_attn_pytorch(value, SHAPES, locs, weights))
+    attn = MSDeformAttn(embed_dims=4, num_heads=2, num_levels=2, num_points=2).double()
+    attn(torch.randn(1, 3, 4, dtype=torch.float64), torch.rand(1, 3, 2, dtype=torch.float64),
+         torch.randn(1, 18, 4, dtype=torch.float64), SHAPES)
+    # 'auto' picks the kernel for CUDA tensors only, and only where it imports
+    cuda_like = types.SimpleNamespace(is_cuda=True)
+    assert fn_mod.resolve_impl('auto', cuda_like) == 'mmcv'
+    assert fn_mod.resolve_impl('auto', value) == 'gather'
+    with pytest.raises(ValueError, match='CUDA tensors only'):
+        ms_deform_attn(value, SHAPES, locs, weights, impl='mmcv')
+    monkeypatch.setattr(fn_mod, 'mmcv_kernel', lambda: None)
+    assert fn_mod.resolve_impl('auto', cuda_like) == 'gather'
+    with pytest.raises(ImportError, match='mmcv-lite'):
+        MSDeformAttn(embed_dims=4, num_heads=2, impl='mmcv')
 
 
 def test_bf16_values_keep_float32_locations():
@@ -161,21 +178,28 @@ def _randomise(module, seed):
             p.copy_(torch.randn(p.shape, generator=g, dtype=p.dtype) * 0.3)
 
 
-def _compare_with_loop(monkeypatch, target_module, module, args, kwargs=None):
-    """Module output and gradients (inputs and parameters) with our core vs the loop."""
+def _compare_with_loop(monkeypatch, module, args, kwargs=None):
+    """Module output and gradients (inputs and parameters) on its default path (the gather on
+    the CPU) vs a copy with impl='reference' whose sampling is the loop."""
     kwargs = kwargs or {}
     results = []
-    for core in (msda_mod.ms_deform_attn,
-                 lambda v, s, loc, w, step=64: loop_reference(v, s, loc, w)):
-        monkeypatch.setattr(target_module, 'ms_deform_attn', core)
-        module.zero_grad()
+    looped = []
+
+    def loop(v, s, loc, w, step=64, impl=None):
+        looped.append(impl)
+        return loop_reference(v, s, loc, w)
+    monkeypatch.setattr(msda_mod, 'ms_deform_attn', loop)
+    twin = copy.deepcopy(module)
+    twin.impl = 'reference'
+    for form in (module, twin):
         inputs = [a.clone().requires_grad_() if a.is_floating_point() else a for a in args]
-        out = module(*inputs[:3], SHAPES, *inputs[3:], **kwargs)
+        out = form(*inputs[:3], SHAPES, *inputs[3:], **kwargs)
         g = torch.Generator().manual_seed(5)
         (out * torch.randn(out.shape, generator=g, dtype=out.dtype)).sum().backward()
         grads = [a.grad for a in inputs if a.is_floating_point()]
-        grads += [p.grad.clone() for p in module.parameters()]
+        grads += [p.grad.clone() for p in form.parameters()]
         results.append((out.detach(), grads))
+    assert looped == ['reference']  # the default path did not loop, the twin did
     (out_a, grads_a), (out_b, grads_b) = results
     torch.testing.assert_close(out_a, out_b, atol=1e-5, rtol=1e-5)
     for a, b in zip(grads_a, grads_b):
@@ -191,7 +215,7 @@ def test_module_matches_loop_reference(monkeypatch):
     query = torch.randn(1, 3, 6, generator=g, dtype=torch.float64)
     ref = torch.rand(1, 3, 2, 2, generator=g, dtype=torch.float64)  # per level
     value = torch.randn(1, num_value, 4, generator=g, dtype=torch.float64)
-    _compare_with_loop(monkeypatch, msda_mod, attn, [query, ref, value])
+    _compare_with_loop(monkeypatch, attn, [query, ref, value])
 
 
 def test_module_3d_matches_loop_reference(monkeypatch):
@@ -205,7 +229,7 @@ def test_module_3d_matches_loop_reference(monkeypatch):
     value = torch.randn(2, num_value, 4, generator=g, dtype=torch.float64)
     mask = torch.rand(2, 3, 3, generator=g) > 0.3
     mask[:, :, 0] = True
-    _compare_with_loop(monkeypatch, msda3d_mod, attn, [query, ref, value, mask])
+    _compare_with_loop(monkeypatch, attn, [query, ref, value, mask])
 
 
 def test_3d_points_follow_their_anchor_and_mask():
@@ -256,16 +280,16 @@ def test_grid_form_equals_reference(shapes):
                          dtype=torch.float64)
     ref_loc = loc.nan_to_num(nan=-1.0)  # NaN reads zeros, as far outside
     plain = ms_deform_attn_grid(value[:, 0], shapes, loc, weights)
-    ref = msda_mod.ms_deform_attn_pytorch(value[:, 0], shapes, loc, weights)
+    ref = ref_mod.ms_deform_attn_pytorch(value[:, 0], shapes, loc, weights)
     assert plain.shape == (bs, num_query, heads * dims)
     torch.testing.assert_close(plain, ref, rtol=1e-12, atol=1e-12, equal_nan=True)
     torch.testing.assert_close(ms_deform_attn_grid(value[:, 0], shapes, ref_loc, weights),
-                               msda_mod.ms_deform_attn_pytorch(value[:, 0], shapes, ref_loc,
+                               ref_mod.ms_deform_attn_pytorch(value[:, 0], shapes, ref_loc,
                                                                weights), rtol=1e-12, atol=1e-12)
     cams = torch.randint(0, num_cams, (bs, num_query), generator=gen)
     stacked = ms_deform_attn_grid(value, shapes, loc, weights, camera_index=cams)
     own = value[torch.arange(bs)[:, None], cams]  # (B, Q, S, M, D): each query's map
-    ref_cams = torch.stack([msda_mod.ms_deform_attn_pytorch(
+    ref_cams = torch.stack([ref_mod.ms_deform_attn_pytorch(
         own[:, q], shapes, ref_loc[:, q:q + 1], weights[:, q:q + 1])[:, 0]
         for q in range(num_query)], 1)
     torch.testing.assert_close(stacked, ref_cams, rtol=1e-12, atol=1e-12)
@@ -273,7 +297,7 @@ def test_grid_form_equals_reference(shapes):
                  t.float().clone().requires_grad_() for t in (value, ref_loc, weights))
     ms_deform_attn_grid(v, shapes, lo, wt).square().sum().backward()
     v2, lo2, wt2 = (t.detach().clone().requires_grad_() for t in (v, lo, wt))
-    msda_mod.ms_deform_attn_pytorch(v2, shapes, lo2, wt2).square().sum().backward()
+    ref_mod.ms_deform_attn_pytorch(v2, shapes, lo2, wt2).square().sum().backward()
     for a, b in ((v, v2), (lo, lo2), (wt, wt2)):
         torch.testing.assert_close(a.grad, b.grad, rtol=1e-4, atol=1e-4)
 
@@ -293,18 +317,18 @@ def test_gather_path_equals_reference(shapes):
     loc[0, 1, 0, 0, 0] = torch.tensor([1.0, 0.0])  # the map's corner
     loc[1, 2, 1, -1, 1] = torch.tensor([0.999, 1.02])  # just outside the last row
     weights = torch.rand(bs, num_query, heads, len(shapes), points, generator=gen)
-    ref = msda_mod.ms_deform_attn_pytorch(value, shapes, loc, weights)
+    ref = ref_mod.ms_deform_attn_pytorch(value, shapes, loc, weights)
     out = ms_deform_attn(value, shapes, loc, weights)
-    assert torch.equal(out, msda_mod.ms_deform_attn_gather(value, shapes, loc, weights))
+    assert torch.equal(out, gather_mod.ms_deform_attn_gather(value, shapes, loc, weights))
     # float32: grid_sample rounds the pixel coordinate ((x + 1) / 2 W - 0.5) differently
     torch.testing.assert_close(out, ref, rtol=1e-5, atol=1e-5)
-    out64 = msda_mod.ms_deform_attn_gather(value.double(), shapes, loc.double(),
+    out64 = gather_mod.ms_deform_attn_gather(value.double(), shapes, loc.double(),
                                            weights.double())
-    ref64 = msda_mod.ms_deform_attn_pytorch(value.double(), shapes, loc.double(),
+    ref64 = ref_mod.ms_deform_attn_pytorch(value.double(), shapes, loc.double(),
                                             weights.double())
     torch.testing.assert_close(out64, ref64, rtol=1e-12, atol=1e-12)
     grads = []
-    for fn in (msda_mod.ms_deform_attn_gather, msda_mod.ms_deform_attn_pytorch):
+    for fn in (gather_mod.ms_deform_attn_gather, ref_mod.ms_deform_attn_pytorch):
         inputs = [t.double().requires_grad_() for t in (value, loc, weights)]
         fn(inputs[0], shapes, inputs[1], inputs[2]).square().sum().backward()
         grads.append([t.grad for t in inputs])
@@ -316,104 +340,16 @@ def test_gather_path_equals_reference(shapes):
     nan_loc[0, 3, 0, 0, 0, 0] = float('nan')
     w_nan = weights.clone()
     w_nan[0, 3, 0, 0, 0] = 0.0
-    torch.testing.assert_close(msda_mod.ms_deform_attn_gather(value, shapes, nan_loc, weights),
-                               msda_mod.ms_deform_attn_pytorch(value, shapes, loc, w_nan),
+    torch.testing.assert_close(gather_mod.ms_deform_attn_gather(value, shapes, nan_loc, weights),
+                               ref_mod.ms_deform_attn_pytorch(value, shapes, loc, w_nan),
                                rtol=1e-5, atol=1e-5)
 
 
-def _grid_sample_twin(mod):
-    """``mod`` rebuilt with sampling='grid_sample' and the same weights and dtype."""
-    twin = copy.deepcopy(mod)
-    twin.sampling_mode = 'grid_sample'  # what the constructor argument sets; same parameters
-    return twin
-
-
-@pytest.mark.parametrize('shapes,ref_levels', [([(6, 8), (6, 8)], False),
-                                               ([(6, 8), (3, 5)], True)])
-def test_modules_gather_path_equal_reference(shapes, ref_levels):
-    """MSDeformAttn / MSDeformAttn3D compute pixel coordinates straight from their offsets on
-    the gather path; outputs and parameter gradients equal the same weights with
-    sampling='grid_sample' (normalised locations -> grid_sample), in float64."""
-    gen = torch.Generator().manual_seed(5)
-    num_value = sum(h * w for h, w in shapes)
-    attn2d = MSDeformAttn(embed_dims=8, num_heads=2, num_levels=len(shapes), num_points=3)
-    attn3d = MSDeformAttn3D(embed_dims=8, num_heads=2, num_levels=len(shapes), num_z_anchors=3,
-                            points_per_anchor=2)
-    for mod in (attn2d, attn3d):
-        mod.double()
-        with torch.no_grad():  # non-trivial offsets / weights (the init has zero weights)
-            for p in mod.parameters():
-                p.add_(0.3 * torch.randn(p.shape, generator=gen, dtype=p.dtype))
-    query = torch.randn(2, 7, 8, generator=gen, dtype=torch.float64)
-    value = torch.randn(2, num_value, 8, generator=gen, dtype=torch.float64)
-    ref2d = torch.rand(2, 7, *((len(shapes),) if ref_levels else ()), 2, generator=gen,
-                       dtype=torch.float64)
-    ref3d = torch.rand(2, 7, 3, 2, generator=gen, dtype=torch.float64) * 1.2 - 0.1
-    mask = torch.rand(2, 7, 3, generator=gen) > 0.3
-    twins = {attn2d: _grid_sample_twin(attn2d), attn3d: _grid_sample_twin(attn3d)}
-    calls = [(attn2d, lambda m: m(query, ref2d, value, shapes)),
-             (attn3d, lambda m: m(query, ref3d, value, shapes, point_mask=mask))]
-    for mod, call in calls:
-        results = []
-        for form in (mod, twins[mod]):
-            form.zero_grad()
-            out = call(form)
-            out.square().sum().backward()
-            results.append((out.detach(), [p.grad.clone() for p in form.parameters()]))
-        (out, grads), (ref_out, ref_grads) = results
-        torch.testing.assert_close(out, ref_out, rtol=1e-10, atol=1e-10)
-        for g, rg in zip(grads, ref_grads):
-            torch.testing.assert_close(g, rg, rtol=1e-8, atol=1e-10)
-        assert grads[0].abs().sum() > 0  # the offsets' weights get a gradient
-
-
-@pytest.mark.parametrize('dtype', [torch.float64, torch.float32])
-def test_inference_gather_in_query_chunks_equals_one_pass(dtype):
-    """Without autograd the gather path runs the queries in chunks over one pixel table
-    (MSDeformAttn.gather): the same outputs as one pass (with autograd on) and as the
-    reference, for chunks that do not divide the queries, with levels of two shapes and, in
-    3D, masked anchors."""
-    shapes = [(6, 8), (3, 5)]
-    gen = torch.Generator().manual_seed(11)
-    num_value = sum(h * w for h, w in shapes)
-    attn2d = MSDeformAttn(embed_dims=8, num_heads=2, num_levels=2, num_points=3)
-    attn3d = MSDeformAttn3D(embed_dims=8, num_heads=2, num_levels=2, num_z_anchors=3,
-                            points_per_anchor=2)
-    for mod in (attn2d, attn3d):
-        mod.to(dtype)
-        _randomise(mod, 12)
-    query = torch.randn(2, 23, 8, generator=gen, dtype=dtype)
-    value = torch.randn(2, num_value, 8, generator=gen, dtype=dtype)
-    ref2d = torch.rand(2, 23, 2, generator=gen, dtype=dtype)
-    ref3d = torch.rand(2, 23, 3, 2, generator=gen, dtype=dtype) * 1.2 - 0.1
-    mask = torch.rand(2, 23, 3, generator=gen) > 0.3
-    tol = dict(rtol=1e-12, atol=1e-12) if dtype == torch.float64 else dict(rtol=1e-5,
-                                                                           atol=1e-6)
-    calls = [(attn2d, lambda: attn2d(query, ref2d, value, shapes)),
-             (attn3d, lambda: attn3d(query, ref3d, value, shapes, point_mask=mask))]
-    for mod, call in calls:
-        one_pass = call().detach()  # autograd on: one pass
-        twin = _grid_sample_twin(mod)
-        with torch.no_grad():
-            reference = (twin(query, ref2d, value, shapes) if mod is attn2d else
-                         twin(query, ref3d, value, shapes, point_mask=mask))
-        per_query = 2 * mod.num_heads * mod.num_levels * mod.num_points
-        chunks = []
-        for step in (1, 5, 23):
-            mod.gather_chunk_points = step * per_query
-            seen = []
-            original = msda_mod.gather_pixels
-
-            def spy(value_, *args, **kwargs):
-                seen.append(args[1].shape[1])  # queries of this chunk
-                return original(value_, *args, **kwargs)
-            try:
-                msda_mod.gather_pixels = spy
-                with torch.no_grad():
-                    chunks.append(call())
-            finally:
-                msda_mod.gather_pixels = original
-            assert seen == ([step] * (23 // step) + ([23 % step] if 23 % step else [])), step
-        for out in chunks:
-            torch.testing.assert_close(out, one_pass, **tol)
-            torch.testing.assert_close(out, reference, **tol)
+def test_function_impls_agree():
+    """ms_deform_attn(impl=...) on normalised locations: every implementation equals the
+    reference in float64 (samples outside the map included)."""
+    value, locs, weights = random_inputs(seed=3)
+    ref = ms_deform_attn_pytorch(value, SHAPES, locs, weights)
+    for impl in ('auto', 'gather', 'grid_sample', 'reference'):
+        torch.testing.assert_close(ms_deform_attn(value, SHAPES, locs, weights, impl=impl), ref,
+                                   rtol=1e-12, atol=1e-12, msg=impl)

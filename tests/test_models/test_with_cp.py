@@ -58,3 +58,24 @@ def test_with_cp_gives_the_same_outputs_and_gradients(monkeypatch):
     with torch.no_grad():
         torch.testing.assert_close(cp.eval()._forward(inputs)['segmentation'],
                                    plain.eval()._forward(inputs)['segmentation'])
+
+
+def test_checkpointing_follows_the_training_mode_and_runs_without_autograd():
+    """use_checkpoint: enabled and training, whatever the autograd state; under no_grad a
+    checkpointed segment computes what the plain one does (batch-norm statistics updated
+    once)."""
+    from torch import nn
+
+    from tgrip.models.utils.checkpointing import checkpoint_module, use_checkpoint
+    torch.manual_seed(0)
+    block = nn.Sequential(nn.Linear(4, 4), nn.BatchNorm1d(4), nn.ReLU())
+    plain = copy.deepcopy(block)
+    with torch.no_grad():
+        assert use_checkpoint(block.train(), True)
+    assert not use_checkpoint(block.eval(), True) and not use_checkpoint(block.train(), False)
+    x = torch.randn(8, 4)
+    with torch.no_grad():
+        out = checkpoint_module(block.train(), x)
+        torch.testing.assert_close(out, plain.train()(x), rtol=0, atol=0)
+    assert torch.equal(block[1].running_mean, plain[1].running_mean)
+    assert int(block[1].num_batches_tracked) == 1

@@ -62,24 +62,29 @@ def test_train_step_rows_with_and_without_checkpointing(tmp_path):
 
 
 def test_gather_backward_rows_interleave_the_backwards(tmp_path, monkeypatch):
-    """--gather-backward: the three variants timed in alternation; the row-sum ones really run
-    their own backward (sorted, then chunked) and the baseline F.embedding_bag's (calls
-    counted, not timed)."""
+    """--gather-backward: the three variants timed in alternation, each a model built with its
+    gather_backward; they really run their own backward: ours sorted / chunked, the baseline
+    F.embedding_bag's (calls counted, not timed)."""
+    import tgrip.models.layers.ms_deform_attn_gather as gather
     import tgrip.models.layers.weighted_row_sum as wrs
     from tgrip.utils.benchmarking import bench_gather_backward, format_table
-    calls = []
-    original = wrs.WeightedRowSum.backward
+    asked, ran = [], []
+    row_sum, backward = gather.weighted_row_sum, wrs.WeightedRowSum.backward
+    monkeypatch.setattr(gather, 'weighted_row_sum', lambda *args: asked.append(args[3]) or
+                        row_sum(*args))
     monkeypatch.setattr(wrs.WeightedRowSum, 'backward', staticmethod(
-        lambda ctx, grad: calls.append((wrs._BUILTIN, wrs._SORTED)) or original(ctx, grad)))
+        lambda ctx, grad: ran.append(ctx.backward_mode) or backward(ctx, grad)))
     rows = bench_gather_backward(DEMO_TGRIP, repeats=1, device='cpu', cfg_options={
         'test_dataloader.dataset.data_root': f'{tmp_path}/'})
     assert [r['gather'] for r in rows] == [
         'row-sum backward (default)', 'embedding_bag backward',
         'row-sum backward, chunked index_add_ (other devices)']
-    # our backward ran sorted and chunked, and never inside the builtin_backward context
-    assert calls and not any(builtin for builtin, _ in calls)
-    assert {sorted_path for _, sorted_path in calls} == {True, False}
-    assert wrs._SORTED and not wrs._BUILTIN  # the contexts restored the defaults
+    # every variant's gathers asked for its backward, once per gather of each of 2 rounds;
+    # ours ran for 'auto' and 'chunked' only (the builtin one is F.embedding_bag's)
+    per_mode = {mode: asked.count(mode) for mode in ('auto', 'builtin', 'chunked')}
+    assert set(asked) == set(per_mode) and len(set(per_mode.values())) == 1
+    assert sorted(set(ran)) == ['auto', 'chunked']
+    assert ran.count('auto') == ran.count('chunked') == per_mode['auto']
     assert rows[1]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
     assert 'embedding_bag backward' in format_table(rows)
 
@@ -103,7 +108,7 @@ def test_contention_rows_measure_each_setting_in_its_own_process():
 
 
 def test_grid_sample_attention_rows_time_a_rebuilt_copy_and_report_its_error(tmp_path):
-    """--grid-sample-attention: a copy built with sampling='grid_sample' (the exported graphs'
+    """--grid-sample-attention: a copy built with impl='grid_sample' (the exported graphs'
     form, same weights) is timed beside the eager gather, with its output error."""
     rows = load_tool('benchmark').main([
         '--model', DEMO_TGRIP, '--modes', 'network', '--grid-sample-attention', '--repeats', '1',

@@ -23,8 +23,8 @@ eager default model keeps its faster paths and the same weights load into both):
 - ``ego2present`` and ``cam2ego`` are inverted in closed form as rigid transforms
   (``pose_inverse='rigid'``): ONNX has no matrix solve;
 - deformable attention samples with ``grid_sample`` (ONNX ``GridSample``), not with the
-  weighted gather of the eager CPU path (``sampling='grid_sample'``);
-- no inference chunking of the encoder FFN (``ffn_chunk=None``) and none of the eager CPU
+  weighted gather of the eager CPU path (``impl='grid_sample'``);
+- no eval-mode chunking of the encoder FFN (``ffn_chunk=None``) and none of the eager CPU
   rewrites (``test_cfg`` ``winograd`` / ``fold_bn`` / ``fast_gelu`` off): the runtimes fuse
   and pick kernels themselves.
 
@@ -52,7 +52,7 @@ GRAPH_FILES = dict(full=('full', ), streaming=('image_encoder', 'bev'))
 DEFAULT_OPSET = 18
 MIN_OPSET = 17
 MANIFEST = 'graphs.json'
-# attentions whose exportable form is known (they take ``sampling`` / ``plan_mode``)
+# attentions whose exportable form is known (they take ``impl`` / ``plan_mode``)
 SELF_ATTENTIONS = ('TemporalSelfAttention', 'BEVDeformableSelfAttention')
 CROSS_ATTENTIONS = ('SpatialCrossAttention', )
 EAGER_REWRITES = ('winograd', 'fold_bn', 'fast_gelu')
@@ -111,7 +111,8 @@ def export_model_cfg(model_cfg: dict, camera_plan: str = 'packed') -> dict:
         if kind not in known:
             raise ExportError(f'bev_encoder.layer_cfg.{name}.type={kind!r} has no exportable '
                               f'form (known: {known})')
-        part['sampling'] = 'grid_sample'
+        part.pop('sampling', None)  # the former name of impl
+        part['impl'] = 'grid_sample'
     cross_attn['plan_mode'] = camera_plan
     layer.update(self_attn_cfg=self_attn, cross_attn_cfg=cross_attn, ffn_chunk=None)
     enc.update(layer_cfg=layer, pose_inverse='rigid', with_cp=False)

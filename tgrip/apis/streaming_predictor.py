@@ -6,9 +6,10 @@ present ego pose; the view transform puts *every* input frame into the present f
 (its pillars are moved by ``ego2present``), so it, the temporal module, the heads and the
 post-processing are recomputed at every frame. :class:`StreamingPredictor` therefore caches the
 image features of the last T_in - 1 frames and runs the rest on the window they form with the
-new frame: the result is the full-window forward of the same window. The predictor sets
-``model.img_feats_per_frame`` so the model's own eval forward also runs the backbone one frame
-(N images) at a time; the two then agree bit for bit, otherwise to float rounding (~1e-5).
+new frame: the result is the full-window forward of the same window. The predictor asks the
+model for each frame's features alone (``model.extract_img_feats(imgs, per_frame=True)``); a
+model built with ``img_feats_per_frame=True`` computes its own eval forward the same way, and
+the two then agree bit for bit, otherwise to float rounding (~1e-5).
 """
 import copy
 import time
@@ -140,9 +141,6 @@ class StreamingPredictor:
             raise ValueError(f'StreamingPredictor: the backend holds a {backend.split!r} export; '
                              'it needs the streaming split (image encoder + BEV graph)')
         self.backend = backend
-        # the model's own eval forward then also computes image features frame by frame, so
-        # it and this predictor agree bit for bit (not only to float rounding of the batch)
-        model.img_feats_per_frame = True
         self.pipeline = Compose(list(pipeline))
         self.num_frames = int(num_frames)
         self.warmup = warmup
@@ -237,10 +235,11 @@ class StreamingPredictor:
         return forward_from_img_feats(self.model, levels, inputs, img_shape)
 
     def image_features(self, imgs: Tensor) -> List[Tensor]:
-        """``model.extract_img_feats`` (or the backend's image-encoder graph) of one frame."""
+        """``model.extract_img_feats`` (or the backend's image-encoder graph) of one frame,
+        computed alone (``per_frame``)."""
         if self.backend is not None:
             return self.backend.extract_img_feats(imgs)
-        return self.model.extract_img_feats(imgs)
+        return self.model.extract_img_feats(imgs, per_frame=True)
 
     def _data_sample(self, outputs: Dict[str, Tensor], meta: dict) -> BEVDataSample:
         instances = predict_instances(outputs['segmentation'], outputs['flow'],

@@ -99,6 +99,8 @@ class TGRIP(BaseModel):
             (:class:`tgrip.models.layers.FastGELUTanh`); all three change only classes (the
             state-dict keys stay), run only with gradients off, and change the outputs by
             float rounding (tested).
+        img_feats_per_frame (bool): in eval mode the backbone runs one frame at a time, so the
+            forward equals the streaming predictor's bit for bit. Default False.
         frozen_modules (sequence of str): children kept fixed in training (e.g. ``('backbone',
             'neck', 'bev_encoder')``): no gradients (``requires_grad=False``, so autograd does
             not record their forward and skips their backward) and always in eval mode
@@ -119,6 +121,7 @@ class TGRIP(BaseModel):
                  loss_weighting: Optional[dict] = None,
                  postprocess: Optional[dict] = None,
                  test_cfg: Optional[dict] = None,
+                 img_feats_per_frame: bool = False,
                  frozen_modules: Sequence[str] = (),
                  data_preprocessor: Optional[Union[dict, nn.Module]] = None,
                  init_cfg: Optional[dict] = None) -> None:
@@ -133,6 +136,7 @@ class TGRIP(BaseModel):
                              'a range in _base_ (configs/_base_/ranges/) and read the config with '
                              'tgrip.utils.load_config / resolve_config_refs.')
         self.bev_grid = _cfg(bev_grid)
+        self.img_feats_per_frame = bool(img_feats_per_frame)
         self.bev_size: Tuple[int, int] = tuple(bev_grid_size(self.bev_grid))
         # the grid's one way into the encoder and the temporal module
         bev_encoder, temporal = _cfg(bev_encoder), _cfg(temporal)
@@ -207,17 +211,17 @@ class TGRIP(BaseModel):
         return self
 
     # ------------------------------------------------------------------ forward
-    # eval: run the backbone frame by frame (set by tgrip.apis.StreamingPredictor)
-    img_feats_per_frame = False
     # eval: a runtime backend that computes _forward's outputs from exported graphs (set by
     # tgrip.apis.attach_runtime_backend; None = this PyTorch module)
     runtime_backend = None
 
-    def extract_img_feats(self, imgs: Tensor) -> List[Tensor]:
+    def extract_img_feats(self, imgs: Tensor, per_frame: Optional[bool] = None) -> List[Tensor]:
         """Backbone + neck of every image; independent of the poses (streaming keeps them).
 
         Args:
             imgs (Tensor): (B, T, N, 3, H, W) normalised images (any T).
+            per_frame (bool, optional): one backbone call per frame (B·N images; what the
+                streaming predictor asks for); default ``img_feats_per_frame`` in eval mode.
 
         Returns:
             list[Tensor]: per feature level (B, T, N, C, H_f, W_f).
@@ -225,13 +229,11 @@ class TGRIP(BaseModel):
         if imgs.dim() != 6:
             raise ValueError(f'TGRIP: imgs must be (B, T_in, N, 3, H, W), got {tuple(imgs.shape)}')
         b, t, n = imgs.shape[:3]
-        if self.img_feats_per_frame and not self.training and t > 1:
-            # at inference one frame at a time (B·N images per call): a frame's features then do
-            # not depend on the batch composition, so the streaming predictor, which computes
-            # each frame once, reproduces this forward bit for bit (training keeps one call:
-            # batch-norm statistics over all B·T·N images)
-            per_frame = [self.extract_img_feats(imgs[:, i:i + 1]) for i in range(t)]
-            return [torch.cat(level, 1) for level in zip(*per_frame)]
+        if per_frame is None:
+            per_frame = self.img_feats_per_frame and not self.training
+        if per_frame and t > 1:
+            frames = [self.extract_img_feats(imgs[:, i:i + 1], False) for i in range(t)]
+            return [torch.cat(level, 1) for level in zip(*frames)]
         feats = self.neck(self.backbone(imgs.flatten(0, 2)))
         levels = [feats] if isinstance(feats, Tensor) else list(feats)
         return [f.view(b, t, n, *f.shape[1:]) for f in levels]

@@ -93,14 +93,14 @@ def main(argv=None):
         feat_h, feat_w = img_h // 8, img_w // 8
         value = torch.randn(1, 6, feat_h * feat_w, 128, generator=gen)
         query = torch.randn(1, num_query, 128, generator=gen)
-        for label, plan, sampling in (('sparse_gather', 'sparse', 'gather'),
-                                      ('packed_gather', 'packed', 'gather'),
-                                      ('packed_grid_sample', 'packed', 'grid_sample'),
-                                      ('dense_gather', 'dense', 'gather'),
-                                      ('dense_grid_sample', 'dense', 'grid_sample')):
+        for label, plan, impl in (('sparse_gather', 'sparse', 'gather'),
+                                  ('packed_gather', 'packed', 'gather'),
+                                  ('packed_grid_sample', 'packed', 'grid_sample'),
+                                  ('dense_gather', 'dense', 'gather'),
+                                  ('dense_grid_sample', 'dense', 'grid_sample')):
             torch.manual_seed(1)
             sca = SpatialCrossAttention(embed_dims=128, num_heads=4, num_z_anchors=8,
-                                        plan_mode=plan, sampling=sampling).eval()
+                                        plan_mode=plan, impl=impl).eval()
             times = []
             with torch.no_grad():
                 for k in range(args.repeats + 1):

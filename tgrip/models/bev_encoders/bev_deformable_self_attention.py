@@ -15,6 +15,7 @@ import torch
 from torch import nn
 
 from tgrip.models.layers import MSDeformAttn
+from tgrip.models.layers.ms_deform_attn import GATHER_CHUNK_POINTS
 from tgrip.registry import MODELS
 
 from .temporal_self_attention import bev_reference_points
@@ -32,19 +33,23 @@ class BEVDeformableSelfAttention(nn.Module):
         num_points (int): P per head.
         dropout (float): on the output before the residual.
         ref_order (str): ``'xy'`` or ``'row_col'`` (see the module docstring).
-        sampling (str): ``'gather'`` or ``'grid_sample'`` (exportable), see
-            :class:`tgrip.models.layers.MSDeformAttn`.
+        impl, gather_backward, gather_chunk_points: of the deformable attention, see
+            :class:`tgrip.models.layers.MSDeformAttn` (``impl='grid_sample'``: exportable).
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_points: int = 8,
-                 dropout: float = 0.1, ref_order: str = 'xy', sampling: str = 'gather'):
+                 dropout: float = 0.1, ref_order: str = 'xy', impl: str = 'auto',
+                 gather_backward: str = 'auto',
+                 gather_chunk_points: Optional[int] = GATHER_CHUNK_POINTS):
         super().__init__()
         if ref_order not in ('xy', 'row_col'):
             raise ValueError(f"ref_order must be 'xy' or 'row_col', got {ref_order!r}")
         self.embed_dims = embed_dims
         self.ref_order = ref_order
         self.attn = MSDeformAttn(embed_dims=embed_dims, num_heads=num_heads, num_levels=1,
-                                 num_points=num_points, output_proj=True, sampling=sampling)
+                                 num_points=num_points, output_proj=True, impl=impl,
+                                 gather_backward=gather_backward,
+                                 gather_chunk_points=gather_chunk_points)
         self.mlp_out = nn.Linear(embed_dims, embed_dims)
         self.dropout = nn.Dropout(dropout)
 

@@ -38,8 +38,9 @@ class BEVFormerLayer(nn.Module):
         dropout (float): dropout of the attentions and the FFN.
         self_attn_cfg (dict, optional): overrides for the TSA config.
         cross_attn_cfg (dict, optional): overrides for the SCA config.
-        ffn_chunk (int, optional): queries per chunk of the inference feed-forward (see
-            :meth:`feed_forward`); None = always one pass (exported graphs).
+        ffn_chunk (int, optional): queries per chunk of the eval-mode feed-forward (see
+            :meth:`feed_forward`; 512 = a 2 MB hidden block at ffn_dims 1024); None = always
+            one pass (exported graphs).
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_points_self: int = 8,
@@ -48,6 +49,12 @@ class BEVFormerLayer(nn.Module):
                  self_attn_cfg: Optional[dict] = None, cross_attn_cfg: Optional[dict] = None,
                  ffn_chunk: Optional[int] = 512):
         super().__init__()
+        for name, part in (('self_attn_cfg', self_attn_cfg), ('cross_attn_cfg', cross_attn_cfg)):
+            if part and 'sampling' in part:  # the argument's former name
+                raise ValueError(f"BEVFormerLayer: {name}.sampling is now called 'impl' "
+                                 f"(impl={part['sampling']!r})")
+        if ffn_chunk is not None and ffn_chunk < 1:
+            raise ValueError(f'BEVFormerLayer: ffn_chunk must be >= 1 or None, got {ffn_chunk!r}')
         self.embed_dims = embed_dims
         tsa = dict(type='TemporalSelfAttention', embed_dims=embed_dims, num_heads=num_heads,
                    num_points=num_points_self, dropout=dropout)
@@ -62,8 +69,6 @@ class BEVFormerLayer(nn.Module):
             nn.Linear(embed_dims, ffn_dims), nn.ReLU(inplace=True), nn.Dropout(dropout),
             nn.Linear(ffn_dims, embed_dims), nn.Dropout(dropout))
         self.norms = nn.ModuleList([nn.LayerNorm(embed_dims) for _ in range(3)])
-        # queries per chunk of the inference feed-forward (:meth:`feed_forward`): 512 = a 2 MB
-        # hidden block at ffn_dims 1024
         self.ffn_chunk = ffn_chunk
 
     def init_weights(self):
@@ -112,27 +117,23 @@ class BEVFormerLayer(nn.Module):
     def feed_forward(self, query: torch.Tensor) -> torch.Tensor:
         """``self.ffn(query)``, (B, Q, C) -> (B, Q, C).
 
-        Without autograd and autocast (inference), in chunks of ``ffn_chunk`` queries through
-        one reused hidden buffer: the (Q, ffn_dims) hidden activation (160 MB at 200 x 200
-        cells) is then never allocated, so its pages are not faulted in again at every call,
-        and bias, ReLU and the second matrix product read it from cache. Same arithmetic per
-        row (eval dropout is the identity); the result equals ``self.ffn`` to float rounding.
+        In eval mode without autocast, in chunks of ``ffn_chunk`` queries: the (Q, ffn_dims)
+        hidden activation (160 MB at 200 x 200 cells) is then never allocated whole, so its
+        pages are not faulted in again at every call, and bias, ReLU and the second matrix
+        product read each chunk's block from cache. Same arithmetic per row (eval dropout is
+        the identity; the result equals ``self.ffn`` to float rounding), differentiable (no
+        ``out=``), so gradients also flow in eval mode. Training mode runs ``self.ffn``.
         """
         first, second = self.ffn[0], self.ffn[3]
-        if (self.ffn_chunk is None or torch.is_grad_enabled() or self.training
+        if (self.ffn_chunk is None or self.training
                 or query.dtype not in FFN_DTYPES
                 or torch.is_autocast_enabled(query.device.type)
                 or first.weight.dtype != query.dtype):
             return self.ffn(query)
         flat = query.reshape(-1, query.shape[-1])
         out = torch.empty_like(flat)
-        chunk = min(self.ffn_chunk, flat.shape[0])
-        hidden = flat.new_empty(chunk, first.out_features)
         w1, w2 = first.weight.t(), second.weight.t()
-        for start in range(0, flat.shape[0], chunk):
-            rows = flat[start:start + chunk]
-            h = hidden[:rows.shape[0]]
-            torch.addmm(first.bias, rows, w1, out=h)
-            h.relu_()
-            torch.addmm(second.bias, h, w2, out=out[start:start + chunk])
+        for start in range(0, flat.shape[0], self.ffn_chunk):
+            hidden = torch.addmm(first.bias, flat[start:start + self.ffn_chunk], w1).relu_()
+            out[start:start + self.ffn_chunk] = torch.addmm(second.bias, hidden, w2)
         return out.view_as(query)

@@ -62,14 +62,17 @@ class SpatialCrossAttention(nn.Module):
         plan_mode (str): ``'sparse'`` (default, :meth:`camera_plan`), ``'packed'`` or
             ``'dense'`` (static shapes, for exported graphs; see the module docstring).
         packed_pairs (float): ``'packed'``: slots per frame as a multiple of Q (> 0).
-        sampling (str): ``'gather'`` or ``'grid_sample'`` (exportable), see
-            :class:`tgrip.models.layers.MSDeformAttn`.
+        impl (str): the deformable attention's implementation (``'grid_sample'``: exportable),
+            gather_backward (str) its gather's backward and gather_chunk_points (int, optional)
+            its eval-mode query chunks (default None: one pass): see
+            :class:`tgrip.models.layers.MSDeformAttn3D`.
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_levels: int = 1,
                  num_z_anchors: int = 8, points_per_anchor: int = 1, dropout: float = 0.1,
                  mask_invalid_points: bool = True, plan_mode: str = 'sparse',
-                 sampling: str = 'gather', packed_pairs: float = 1.5):
+                 impl: str = 'auto', packed_pairs: float = 1.5, gather_backward: str = 'auto',
+                 gather_chunk_points: Optional[int] = None):
         super().__init__()
         if plan_mode not in PLAN_MODES:
             raise ValueError(f'SpatialCrossAttention: plan_mode must be one of {PLAN_MODES}, '
@@ -84,7 +87,8 @@ class SpatialCrossAttention(nn.Module):
         self.deformable_attention = MSDeformAttn3D(
             embed_dims=embed_dims, num_heads=num_heads, num_levels=num_levels,
             num_z_anchors=num_z_anchors, points_per_anchor=points_per_anchor,
-            mask_invalid_points=mask_invalid_points, output_proj=False, sampling=sampling)
+            mask_invalid_points=mask_invalid_points, output_proj=False, impl=impl,
+            gather_backward=gather_backward, gather_chunk_points=gather_chunk_points)
         self.output_proj = nn.Linear(embed_dims, embed_dims)
         self.dropout = nn.Dropout(dropout)
         self.init_weights()

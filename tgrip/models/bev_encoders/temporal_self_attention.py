@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from tgrip.models.layers import MSDeformAttn
+from tgrip.models.layers.ms_deform_attn import GATHER_CHUNK_POINTS
 from tgrip.registry import MODELS
 
 __all__ = ['TemporalSelfAttention', 'bev_reference_points']
@@ -46,17 +47,20 @@ class TemporalSelfAttention(nn.Module):
         num_heads (int): M.
         num_points (int): P per head and per value level.
         dropout (float): on the attention output before the residual.
-        sampling (str): ``'gather'`` or ``'grid_sample'`` (exportable), see
-            :class:`tgrip.models.layers.MSDeformAttn`.
+        impl (str): the deformable attention's implementation (``'grid_sample'``: exportable),
+            gather_backward (str) its gather's backward and gather_chunk_points (int, optional)
+            its eval-mode query chunks: see :class:`tgrip.models.layers.MSDeformAttn`.
     """
 
     def __init__(self, embed_dims: int = 128, num_heads: int = 4, num_points: int = 8,
-                 dropout: float = 0.1, sampling: str = 'gather'):
+                 dropout: float = 0.1, impl: str = 'auto', gather_backward: str = 'auto',
+                 gather_chunk_points: Optional[int] = GATHER_CHUNK_POINTS):
         super().__init__()
         self.embed_dims = embed_dims
         self.attn = MSDeformAttn(embed_dims=embed_dims, num_heads=num_heads, num_levels=2,
-                                 num_points=num_points, query_dims=2 * embed_dims,
-                                 sampling=sampling)
+                                 num_points=num_points, query_dims=2 * embed_dims, impl=impl,
+                                 gather_backward=gather_backward,
+                                 gather_chunk_points=gather_chunk_points)
         self.dropout = nn.Dropout(dropout)
 
     def init_weights(self):

@@ -30,8 +30,9 @@ def _frozen_norm_stats(module: nn.Module):
 
 
 def use_checkpoint(module: nn.Module, enabled: bool) -> bool:
-    """Whether to checkpoint now: enabled, the module training and gradients on."""
-    return bool(enabled) and module.training and torch.is_grad_enabled()
+    """Whether to checkpoint now: enabled and the module training (under ``no_grad`` a
+    checkpointed segment only runs its forward, as the plain module)."""
+    return bool(enabled) and module.training
 
 
 def checkpoint_module(module: nn.Module, *args, **kwargs):

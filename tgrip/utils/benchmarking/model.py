@@ -1,5 +1,4 @@
 """Parameters, forward latency and peak memory of a config's network."""
-import contextlib
 import copy
 import os.path as osp
 import statistics
@@ -131,21 +130,21 @@ def streaming_step(model, inputs):
     return step
 
 
-def grid_sample_twin(cfg, model):
-    """A copy of ``model`` (built from ``cfg.model``) whose deformable attentions sample with
-    ``sampling='grid_sample'`` (the formulation of exported graphs) instead of the gather;
-    the same weights, the same device, eval mode."""
+def attention_twin(cfg, model, **attention):
+    """A copy of ``model`` (built from ``cfg.model``) whose BEV encoder attentions (the
+    layers' ``self_attn_cfg`` and ``cross_attn_cfg``) are built with the arguments
+    ``attention`` (e.g. ``impl='grid_sample'``); the same weights, device and mode."""
     from tgrip.registry import MODELS
     model_cfg = copy.deepcopy(dict(cfg.model))
     enc = dict(model_cfg['bev_encoder'])
     layer = dict(enc.get('layer_cfg') or {})
     for key in ('self_attn_cfg', 'cross_attn_cfg'):
-        layer[key] = dict(layer.get(key) or {}, sampling='grid_sample')
+        layer[key] = dict(layer.get(key) or {}, **attention)
     enc['layer_cfg'] = layer
     model_cfg['bev_encoder'] = enc
     twin = MODELS.build(model_cfg)
     twin.load_state_dict(model.state_dict())
-    return twin.to(next(model.parameters()).device).eval()
+    return twin.to(next(model.parameters()).device).train(model.training)
 
 
 def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
@@ -161,8 +160,8 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     pass, run alone. ``compiled`` adds the same rows with :func:`compile_model` applied;
     ``modes`` (e.g. ``('network', 'streaming')``) keeps only those timed modes; ``reference``
     adds the rows of a copy whose deformable attentions sample with ``grid_sample``
-    (:func:`grid_sample_twin`, the exported graphs' formulation); ``winograd`` adds the rows
-    of a copy with its 3x3 convolutions on NNPACK's Winograd kernels
+    (:func:`attention_twin`, ``impl='grid_sample'``: the exported graphs' formulation);
+    ``winograd`` adds the rows of a copy with its 3x3 convolutions on NNPACK's Winograd kernels
     (:func:`tgrip.models.layers.use_winograd_convs`, what ``test_cfg.winograd=True`` does);
     ``fast_cpu`` those of a copy with all three CPU inference rewrites (``test_cfg`` winograd,
     fold_bn and fast_gelu: also :func:`~tgrip.models.layers.fold_batch_norms` and
@@ -201,7 +200,7 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     # (name, network, context of its calls); all variants' passes are interleaved
     variants = [('eager', model, contextlib.nullcontext)]
     if reference:
-        variants.append(('grid_sample attention', grid_sample_twin(cfg, model),
+        variants.append(('grid_sample attention', attention_twin(cfg, model, impl='grid_sample'),
                          contextlib.nullcontext))
     if winograd:
         from tgrip.models.layers import use_winograd_convs
@@ -369,17 +368,17 @@ def bench_train_step(config: str, cfg_options=None, device=None, with_cp=(False,
 
 
 def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, device=None) -> list:
-    """One training step (as :func:`bench_train_step`, no activation checkpointing) with the
-    deformable attention's gather backward
-    (:func:`tgrip.models.layers.weighted_row_sum.weighted_row_sum`: the default, on the CPU the
-    sorted / sampled one; its chunked ``index_add_`` formulation of other devices) and with
-    ``F.embedding_bag``'s own backward, interleaved: ``repeats`` rounds after one untimed step
-    of each, one process, same weights and inputs; rows give the median and every round,
-    ratios to the embedding_bag backward."""
+    """One training step (as :func:`bench_train_step`, no activation checkpointing) with each
+    backward of the deformable attention's gather
+    (:func:`tgrip.models.layers.weighted_row_sum.weighted_row_sum`'s ``backward``, the
+    attentions' ``gather_backward``: ``'auto'``, on the CPU the sorted / sampled one;
+    ``'builtin'``, ``F.embedding_bag``'s own; ``'chunked'``, the ``index_add_`` formulation of
+    other devices), interleaved: ``repeats`` rounds after one untimed step of each, one
+    process, one model per backward with the same weights and inputs; rows give the median
+    and every round, ratios to the embedding_bag backward."""
     import torch
     from mmengine.registry import init_default_scope
 
-    from tgrip.models.layers.weighted_row_sum import builtin_backward, chunked_backward
     from tgrip.utils import register_all_modules
     register_all_modules(init_default_scope=False)
     dev = torch.device(device) if device else default_device()
@@ -388,23 +387,23 @@ def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, devic
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     model, inputs, source = _training_model(cfg, dev)
 
-    def step():
-        model.zero_grad(set_to_none=True)
+    def step(net):
+        net.zero_grad(set_to_none=True)
         start = time.perf_counter()
-        _proxy_training_step(model, inputs)
+        _proxy_training_step(net, inputs)
         if acc is not None:
             acc.synchronize(dev)
         return 1000.0 * (time.perf_counter() - start)
 
-    variants = (('row-sum backward (default)', contextlib.nullcontext),
-                ('embedding_bag backward', builtin_backward),
-                ('row-sum backward, chunked index_add_ (other devices)', chunked_backward))
+    variants = (('row-sum backward (default)', model),
+                ('embedding_bag backward', attention_twin(cfg, model, gather_backward='builtin')),
+                ('row-sum backward, chunked index_add_ (other devices)',
+                 attention_twin(cfg, model, gather_backward='chunked')))
     times = {name: [] for name, _ in variants}
     for round_ in range(repeats + 1):
-        for name, context in variants:
-            torch.manual_seed(round_)  # the same dropout masks for both
-            with context():
-                elapsed = step()
+        for name, net in variants:
+            torch.manual_seed(round_)  # the same dropout masks for all
+            elapsed = step(net)
             if round_:  # the first round warms up
                 times[name].append(elapsed)
     base = statistics.median(times[variants[1][0]])
