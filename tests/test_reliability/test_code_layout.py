@@ -24,7 +24,6 @@ SIZED = ('tgrip', 'tools', 'projects')
 # Files over the limit until their split lands. The test fails as soon as one of them is within
 # the limit, so each entry goes with its split: this set only shrinks, and ends empty.
 TEMPORARY_LONG_FILES = {
-    'tgrip/models/layers/ms_deform_attn.py',
 }
 
 # The floors of tgrip, bottom first. A unit is the package root ('tgrip': tgrip/__init__.py) or

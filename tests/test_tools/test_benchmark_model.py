@@ -53,7 +53,7 @@ def test_winograd_rows_time_a_converted_copy_and_report_its_error(tmp_path, caps
 
 
 def test_grid_sample_attention_rows_time_a_rebuilt_copy_and_report_its_error(tmp_path):
-    """--grid-sample-attention: a copy built with sampling='grid_sample' (the exported graphs'
+    """--grid-sample-attention: a copy built with impl='grid_sample' (the exported graphs'
     form, same weights) is timed beside the eager gather, with its output error."""
     rows = load_tool('benchmark').main([
         '--model', DEMO_TGRIP, '--modes', 'network', '--grid-sample-attention', '--repeats', '1',

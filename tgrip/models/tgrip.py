@@ -87,10 +87,11 @@ class TGRIP(BaseModel):
             tool; off by default: the head is training-only); ``semantic='auto'`` runs it for
             the batches whose data samples carry teacher targets (``gt_semantic_index``, from
             ``LoadSemanticTargets``), so a test pipeline with targets gets the semantic metric
-            and validation without them does not pay for the head. The CPU inference rewrites
-            are a step on the loaded model (:func:`tgrip.apis.optimize_for_inference`): their
-            former keys ``fold_bn`` / ``winograd`` / ``fast_gelu`` are refused when True
-            (False, in older configs, is dropped).
+            and validation without them does not pay for the head. The CPU rewrites are
+            :func:`tgrip.apis.optimize_for_inference` on the loaded model (their former keys
+            are refused when True, dropped when False).
+        img_feats_per_frame (bool): in eval mode the backbone runs one frame at a time, so the
+            forward equals the streaming predictor's bit for bit. Default False.
         frozen_modules (sequence of str): children kept fixed in training (e.g. ``('backbone',
             'neck', 'bev_encoder')``): no gradients (``requires_grad=False``, so autograd does
             not record their forward and skips their backward) and always in eval mode
@@ -111,6 +112,7 @@ class TGRIP(BaseModel):
                  loss_weighting: Optional[dict] = None,
                  postprocess: Optional[dict] = None,
                  test_cfg: Optional[dict] = None,
+                 img_feats_per_frame: bool = False,
                  frozen_modules: Sequence[str] = (),
                  data_preprocessor: Optional[Union[dict, nn.Module]] = None,
                  init_cfg: Optional[dict] = None) -> None:
@@ -125,6 +127,7 @@ class TGRIP(BaseModel):
                              'a range in _base_ (configs/_base_/ranges/) and read the config with '
                              'tgrip.utils.load_config / resolve_config_refs.')
         self.bev_grid = _cfg(bev_grid)
+        self.img_feats_per_frame = bool(img_feats_per_frame)
         self.bev_size: Tuple[int, int] = tuple(bev_grid_size(self.bev_grid))
         # the grid's one way into the encoder and the temporal module
         bev_encoder, temporal = _cfg(bev_encoder), _cfg(temporal)
@@ -143,8 +146,7 @@ class TGRIP(BaseModel):
         self.head = MODELS.build(_cfg(head))
         missing = [t for t in REQUIRED_TASKS if t not in getattr(self.head, 'tasks', ())]
         if missing:
-            raise ValueError(f'TGRIP: the head must predict {missing} (post-processing needs '
-                             'them)')
+            raise ValueError(f'TGRIP: the head must predict {missing} (post-processing needs them)')
         self.semantic_head = None if semantic_head is None else MODELS.build(_cfg(semantic_head))
 
         self.loss_weighting = None
@@ -203,17 +205,17 @@ class TGRIP(BaseModel):
         return self
 
     # ------------------------------------------------------------------ forward
-    # eval: run the backbone frame by frame (set by tgrip.apis.StreamingPredictor)
-    img_feats_per_frame = False
     # eval: a runtime backend that computes _forward's outputs from exported graphs (set by
     # tgrip.apis.attach_runtime_backend; None = this PyTorch module)
     runtime_backend = None
 
-    def extract_img_feats(self, imgs: Tensor) -> List[Tensor]:
+    def extract_img_feats(self, imgs: Tensor, per_frame: Optional[bool] = None) -> List[Tensor]:
         """Backbone + neck of every image; independent of the poses (streaming keeps them).
 
         Args:
             imgs (Tensor): (B, T, N, 3, H, W) normalised images (any T).
+            per_frame (bool, optional): one backbone call per frame (B·N images; what the
+                streaming predictor asks for); default ``img_feats_per_frame`` in eval mode.
 
         Returns:
             list[Tensor]: per feature level (B, T, N, C, H_f, W_f).
@@ -221,13 +223,11 @@ class TGRIP(BaseModel):
         if imgs.dim() != 6:
             raise ValueError(f'TGRIP: imgs must be (B, T_in, N, 3, H, W), got {tuple(imgs.shape)}')
         b, t, n = imgs.shape[:3]
-        if self.img_feats_per_frame and not self.training and t > 1:
-            # at inference one frame at a time (B·N images per call): a frame's features then do
-            # not depend on the batch composition, so the streaming predictor, which computes
-            # each frame once, reproduces this forward bit for bit (training keeps one call:
-            # batch-norm statistics over all B·T·N images)
-            per_frame = [self.extract_img_feats(imgs[:, i:i + 1]) for i in range(t)]
-            return [torch.cat(level, 1) for level in zip(*per_frame)]
+        if per_frame is None:
+            per_frame = self.img_feats_per_frame and not self.training
+        if per_frame and t > 1:
+            frames = [self.extract_img_feats(imgs[:, i:i + 1], False) for i in range(t)]
+            return [torch.cat(level, 1) for level in zip(*frames)]
         feats = self.neck(self.backbone(imgs.flatten(0, 2)))
         levels = [feats] if isinstance(feats, Tensor) else list(feats)
         return [f.view(b, t, n, *f.shape[1:]) for f in levels]
