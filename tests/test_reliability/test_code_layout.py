@@ -21,11 +21,6 @@ from conftest import REPO_ROOT
 MAX_LINES = 400
 SIZED = ('tgrip', 'tools', 'projects')
 
-# Files over the limit until their split lands. The test fails as soon as one of them is within
-# the limit, so each entry goes with its split: this set only shrinks, and ends empty.
-TEMPORARY_LONG_FILES = {
-}
-
 # The floors of tgrip, bottom first. A unit is the package root ('tgrip': tgrip/__init__.py) or
 # a top-level module or subpackage; it may import itself and the units of lower floors only, so
 # units that share a floor do not import each other. The upper floors follow the data:
@@ -218,17 +213,32 @@ def test_every_file_is_within_the_line_limit():
     for top in SIZED:
         for rel in _py_files(top):
             lines = len(_read(rel).splitlines())
-            if lines > MAX_LINES and rel not in TEMPORARY_LONG_FILES:
+            if lines > MAX_LINES:
                 errors.append(f'{rel}:{lines}: file length: {lines} lines > {MAX_LINES} (split '
                               'it by concern)')
-            elif lines <= MAX_LINES and rel in TEMPORARY_LONG_FILES:
-                errors.append(f'{rel}:1: file length: {lines} lines, within the limit: remove it '
-                              'from TEMPORARY_LONG_FILES')
-    missing = sorted(rel for rel in TEMPORARY_LONG_FILES if not osp.isfile(osp.join(REPO_ROOT,
-                                                                                    rel)))
-    errors += [f'{rel}:1: file length: no such file: remove it from TEMPORARY_LONG_FILES'
-               for rel in missing]
     assert not errors, '\n'.join(errors)
+
+
+# test folders that stand for no package of tgrip: the tools, configs, projects, deployment
+# (the exported graphs), docs and the cross-cutting reliability checks
+NOT_MIRRORED = ('test_tools', 'test_deployment', 'test_docs', 'test_projects', 'test_reliability')
+
+
+def test_test_folders_mirror_the_package():
+    """tests/test_X/test_Y/ stands for tgrip/X/Y/: a test of a subpackage lives in its folder."""
+    errors = []
+    for root, dirs, _ in os.walk(osp.join(REPO_ROOT, 'tests')):
+        rel = osp.relpath(root, osp.join(REPO_ROOT, 'tests'))
+        parts = [] if rel == '.' else rel.split(os.sep)
+        if not parts or parts[0] in NOT_MIRRORED or not all(p.startswith('test_') for p in parts):
+            continue
+        package = osp.join('tgrip', *(p[len('test_'):] for p in parts))
+        if not osp.isdir(osp.join(REPO_ROOT, package)):
+            errors.append(f'tests/{rel}: mirrors no package ({package} does not exist)')
+    assert not errors, '\n'.join(errors)
+    flat = [f for f in os.listdir(osp.join(REPO_ROOT, 'tests', 'test_models'))
+            if f.startswith('test_') and f.endswith('.py') and f != 'test_tgrip.py']
+    assert not flat, f'tests/test_models: {flat} belong in the folder of their subpackage'
 
 
 def test_no_import_goes_up_a_floor():

@@ -13,7 +13,7 @@ is built and its checkpoint loaded as usual (the state dict is the plain model's
   (the same function in fewer passes).
 
 They run in this order, so a folded convolution can then take the Winograd kernels. Each
-changes the outputs by float rounding only (tests in tests/test_models/). ``init_model(...,
+changes the outputs by float rounding only (tests in tests/test_models/test_layers/). ``init_model(...,
 optimize=...)`` applies the step; the tools take it as ``--optimize fold_bn,winograd,fast_gelu``
 (``tools/test.py``, ``tools/stream.py``; ``tools/benchmark.py --fast-cpu`` times it). The
 exported ONNX graphs are never optimised here: the runtimes fold and pick kernels themselves.

@@ -86,7 +86,6 @@ def bench_model(config: str, batch_sizes, precisions, warmup: int, repeats: int,
     ``--optimize all``).
     Every ratio is to the eager ``network`` row of the same precision.
     """
-    import contextlib
 
     import torch
     from mmengine.registry import init_default_scope

@@ -20,7 +20,7 @@ layers: 3x3, stride 1, dilation 1, one group, zero padding below the kernel size
 Accuracy: Winograd reorders the arithmetic; against a float64 convolution its largest error is
 a few 1e-5 of the output's standard deviation where oneDNN's is about 2e-5 (a 384-channel
 3x3 convolution of a 200 x 200 map). The equality of a converted model with the plain one,
-within a stated tolerance, is a test (tests/test_models/test_winograd_conv2d.py).
+within a stated tolerance, is a test (tests/test_models/test_layers/test_winograd_conv2d.py).
 """
 from typing import List, Optional, Tuple
 
