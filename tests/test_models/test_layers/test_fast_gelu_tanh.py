@@ -61,8 +61,9 @@ def test_sliced_passes_equal_one_pass():
     """The CPU loop over slices: any slice size, the last slice short, strided inputs."""
     torch.manual_seed(0)
     x = torch.randn(7, 13, 31) * 4  # 2821 elements: 2 full slices of 1000 and one of 821
-    whole, sliced = FastGELUTanh().eval(), FastGELUTanh().eval()
-    sliced.chunk = 1000
+    whole, sliced = FastGELUTanh().eval(), FastGELUTanh(chunk=1000).eval()
+    with pytest.raises(ValueError, match='chunk must be >= 1'):
+        FastGELUTanh(chunk=0)
     ref = _gelu64(x)
     with torch.no_grad():
         out_whole, out_sliced = whole(x), sliced(x)

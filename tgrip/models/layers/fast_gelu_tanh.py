@@ -35,11 +35,17 @@ class FastGELUTanh(nn.Module):
     tensors; ``F.gelu(x, approximate='tanh')`` for other dtypes (bf16 autocast). Eval mode
     only, and without autograd (an input that requires gradients fails in the ``out=`` ops).
 
+    Args:
+        chunk (int): elements per slice of the CPU loop. Default 2^18 (1 MiB of float32).
+
     Shapes: any -> the same.
     """
 
-    # elements per slice of the CPU loop (1 MiB of float32; 2^17-2^20 measured alike)
-    chunk = 1 << 18
+    def __init__(self, chunk: int = 1 << 18):
+        super().__init__()
+        if int(chunk) < 1:
+            raise ValueError(f'FastGELUTanh: chunk must be >= 1, got {chunk!r}')
+        self.chunk = int(chunk)
 
     def forward(self, x: Tensor) -> Tensor:
         if self.training:

@@ -22,6 +22,7 @@ a few 1e-5 of the output's standard deviation where oneDNN's is about 2e-5 (a 38
 3x3 convolution of a 200 x 200 map). The equality of a converted model with the plain one,
 within a stated tolerance, is a test (tests/test_models/test_layers/test_winograd_conv2d.py).
 """
+import functools
 from typing import List, Optional, Tuple
 
 import torch
@@ -35,18 +36,14 @@ __all__ = ['WinogradConv2d', 'winograd_eligible', 'use_winograd_convs', 'nnpack_
            'nnpack_convolution']
 
 
-_READY = None  # whether NNPACK initialised in this process (None: not asked yet)
-
-
+@functools.lru_cache(maxsize=None)
 def nnpack_available() -> bool:
     """Whether this PyTorch build has NNPACK and it initialises on this CPU (x86-64 with AVX2
-    and FMA3, or ARM with NEON). Asking also initialises it, which its convolution needs
-    (before that it fails with "NNPACK SpatialConvolution_updateOutput failed")."""
-    global _READY
-    if _READY is None:
-        backend = getattr(torch.backends, 'nnpack', None)
-        _READY = bool(backend is not None and backend.is_available())
-    return _READY
+    and FMA3, or ARM with NEON); asked once per process. Asking also initialises it, which its
+    convolution needs (before that it fails with "NNPACK SpatialConvolution_updateOutput
+    failed")."""
+    backend = getattr(torch.backends, 'nnpack', None)
+    return bool(backend is not None and backend.is_available())
 
 
 def _pair(value) -> Tuple[int, int]:
