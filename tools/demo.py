@@ -49,6 +49,11 @@ def parse_args(argv=None):
                         'demo configs read data/demo)')
     p.add_argument('--query-index', type=int, default=0,
                    help='held-out window of the text queries (default 0)')
+    p.add_argument('--numerics', choices=('pinned', 'native'), default='pinned',
+                   help='pinned (default): CPU numerics that give the same digits on AVX2 and '
+                        'AVX-512 hosts (tgrip.process_env.pin_cpu_numerics: ATen AVX2, oneDNN '
+                        'AVX2, MKL COMPATIBLE, 2 threads); native: the host\'s own (faster on '
+                        'some CPUs, other digits)')
     p.add_argument('--prompts', nargs='+', default=['truck', 'bus'],
                    help='text queries of the stage-2 BEV map, one picture each '
                         '(default: truck bus)')
@@ -133,6 +138,12 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     if not osp.isfile(BASELINE):  # the demo configs name data/ and work_dirs/ relative to it
         raise SystemExit(f'demo: {BASELINE} not found: run from the repository root')
+    if args.numerics == 'pinned' and tgrip.process_env.NUMERICS != 'pinned':
+        tgrip.process_env.pin_cpu_numerics()  # before the first step imports torch
+    print(f'numerics: {args.numerics}' + (
+        f' ({tgrip.process_env.PINNED_THREADS} threads, AVX2 code paths; run a step alone with '
+        f'{tgrip.process_env.NUMERICS_VAR}=pinned in front of its command for the same digits)'
+        if args.numerics == 'pinned' else ' (the host\'s ISA and thread count)'))
     steps = demo_steps(args)
     timings, started = [], time.time() - 1.0
     for i, (title, tool, tool_argv, skip) in enumerate(steps, 1):
@@ -143,7 +154,8 @@ def main(argv=None) -> int:
         started = time.time()
         timings.append((title, run_step(i, len(steps), title, tool, tool_argv)))
 
-    print('\n== TGRIP demo on the held-out scene (in %; tiny synthetic data) ==')
+    print(f'\n== TGRIP demo on the held-out scene (in %; tiny synthetic data; {args.numerics} '
+          'numerics) ==')
     with open(f'{BASE_DIR}/results.txt') as f:
         print(f.read().rstrip())
     print(STAGE1_NOTE + '\n')
