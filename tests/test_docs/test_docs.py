@@ -54,6 +54,8 @@ RUN_BY_TESTS = {
         'test_test_tool_backend_gives_the_torch_metrics'),
     r'python tools/stream\.py \S+ \S+ --scene \S+ --backend ': (
         'tests/test_deployment/test_backend_tools.py', 'test_stream_tool_on_the_streaming_graphs'),
+    r'python tools/analysis_tools/bev_spectrum\.py configs/demo/': (
+        'tests/test_tools/test_bev_spectrum.py', 'test_the_temporal_module_adds_the_patch_pattern'),
     r'python tools/analysis_tools/numerics_check\.py': (
         'tests/test_tools/test_numerics_check.py',
         'test_pinned_numerics_give_the_same_bits_under_two_isa_settings'),
