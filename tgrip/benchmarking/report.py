@@ -5,16 +5,31 @@ import platform
 __all__ = ['machine', 'format_table']
 
 
+# the SIMD flags that change which kernels run (and how floats round), as /proc/cpuinfo names them
+ISA_FLAGS = ('sse4_2', 'avx', 'fma', 'avx2', 'avx512f', 'avx512bw', 'avx512dq', 'avx512vl',
+             'avx512_vnni', 'avx512_bf16', 'avx_vnni', 'amx_tile', 'amx_bf16', 'amx_int8')
+
+
 def machine() -> dict:
+    """Where a measurement ran: CPU model, its ISA flags (:data:`ISA_FLAGS` present; empty
+    where /proc/cpuinfo is missing), ATen's CPU capability, cores, Python, torch and its
+    threads, the accelerator if any."""
     import torch
-    cpu = platform.processor() or platform.machine()
+    model, flags = None, set()
     try:
         with open('/proc/cpuinfo') as f:
-            cpu = next(ln.split(':', 1)[1].strip() for ln in f if ln.startswith('model name'))
-    except (OSError, StopIteration):
+            for ln in f:  # the first CPU's lines
+                if ln.startswith('model name') and model is None:
+                    model = ln.split(':', 1)[1].strip()
+                elif ln.startswith('flags') and not flags:
+                    flags = set(ln.split(':', 1)[1].split())
+    except OSError:
         pass
-    info = dict(cpu=cpu, cores=os.cpu_count(), python=platform.python_version(),
-                torch=torch.__version__, torch_threads=torch.get_num_threads())
+    info = dict(cpu=model or platform.processor() or platform.machine(),
+                isa=[f for f in ISA_FLAGS if f in flags],
+                aten_capability=torch.backends.cpu.get_cpu_capability(), cores=os.cpu_count(),
+                python=platform.python_version(), torch=torch.__version__,
+                torch_threads=torch.get_num_threads())
     acc = getattr(torch, 'accelerator', None)
     if acc is not None and acc.is_available():
         dev = acc.current_accelerator()
