@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from fixtures.tools import load_tool
+from tests.fixtures.teacher_fixtures import tool_args
 
 
 def test_patch_peak_finds_a_pattern_of_the_period_on_its_axis_only():
@@ -24,11 +25,15 @@ def test_patch_peak_finds_a_pattern_of_the_period_on_its_axis_only():
 def test_the_temporal_module_adds_the_patch_pattern(demo_dataroot, tmp_path):
     """On the demo model (its own initialisation): the BEV encoder's map has no peak at the
     4-cell patch period, the temporal module's output and the semantic head's have one."""
+    cache = str(tmp_path / 'semantic_cache')  # the sentence teacher's (text only: seconds)
+    load_tool('create_semantic_gt').main(tool_args(demo_dataroot, cache,
+                                                   config='configs/demo/demo_tgrip.py'))
     tool = load_tool('analysis_tools/bev_spectrum')
     out = tmp_path / 'spectrum.json'
     torch.manual_seed(0)
     tool.main(['configs/demo/demo_tgrip.py', '--out', str(out), '--cfg-options',
-               f'test_dataloader.dataset.data_root={demo_dataroot}/'])
+               f'test_dataloader.dataset.data_root={demo_dataroot}/',
+               f'semantic_cache.root={cache}'])
     rows = {r['stage']: r for r in json.loads(out.read_text())['rows']}
     assert {'bev_encoder', 'temporal', 'semantic_head', 'semantic PCA (the picture)'} <= set(rows)
     assert max(rows['bev_encoder']['peak_h'], rows['bev_encoder']['peak_w']) < 2
