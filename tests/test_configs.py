@@ -118,9 +118,12 @@ def test_config_is_consistent_and_builds(path):
     for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
         for t in cfg[loader].dataset.pipeline:
             assert 'bev_grid' not in t, f'{t["type"]} must take the dataset grid'
-    # ---- post-processing per range (authors: kernel 5 long, 13 short)
+    # ---- post-processing per range (authors: kernel 5 long, 13 short; the demo's 1 m cells: 3)
     kernel = cfg.model.postprocess.nms_kernel
-    assert kernel == (13 if '_short' in path else 5)
+    if f'{osp.sep}demo{osp.sep}' in path:
+        assert kernel == 3
+    else:
+        assert kernel == (13 if '_short' in path else 5)
 
     # ---- evaluation: the registered metric, best checkpoint by VPQ
     assert cfg.val_evaluator.type == 'BEVInstanceMetric'

@@ -5,7 +5,7 @@ prints (copy it to run that step alone):
 
     data -> infos -> semantic cache (the MiniLM text teacher) -> stage 1 (baseline) ->
     stage 2 (TGRIP, loads stage 1) -> IoU / VPQ of both and the semantic metrics of stage 2 on
-    the held-out scene -> pictures of the stage-2 checkpoint -> text queries of its BEV map
+    the test scene -> pictures of the stage-2 checkpoint -> text queries of its BEV map
 
 then prints both result tables and the time of every step. One process instead of one per step
 saves the start-up of each tool (importing torch, timm, mmengine and transformers). Re-runs keep the data, the infos and the cache and
@@ -32,8 +32,9 @@ TOOLS_DIR = osp.dirname(osp.abspath(__file__))
 CFG = 'configs/demo'
 BASELINE, TGRIP = f'{CFG}/demo_baseline.py', f'{CFG}/demo_tgrip.py'
 BASE_DIR, TGRIP_DIR = 'work_dirs/demo_baseline', 'work_dirs/demo_tgrip'
-# 7 scenes of 12 keyframes: 6 train (36 windows), 1 held out (scene-0103, 6 windows)
-SCENES = 7
+# 10 scenes of 16 keyframes: 8 train (80 windows), 2 held out (10 windows each): scene-0916
+# validates (every choice), scene-0103 is the test scene of the table
+SCENES, SAMPLES = 10, 16
 STAGE1_NOTE = '(stage 1 is the baseline: no semantic head, so no sem/* metrics)'
 SEM_NOTE = """\
 (sem/*: the semantic head vs the MiniLM text teacher on the present frame: cos = mean
@@ -48,7 +49,7 @@ def parse_args(argv=None):
                    help='where the data steps write the demo dataroot (default data/demo; the '
                         'demo configs read data/demo)')
     p.add_argument('--query-index', type=int, default=0,
-                   help='held-out window of the text queries (default 0)')
+                   help='test-scene window of the text queries (default 0)')
     p.add_argument('--numerics', choices=('pinned', 'native'), default='pinned',
                    help='pinned (default): CPU numerics that give the same digits on AVX2 and '
                         'AVX-512 hosts (tgrip.process_env.pin_cpu_numerics: ATen AVX2, oneDNN '
@@ -84,7 +85,8 @@ def demo_steps(args):
     infos = osp.join(root, 'tgrip_infos_val.pkl')
     best = lambda: latest(f'{TGRIP_DIR}/best_bev_vpq_*.pth')  # noqa: E731
     steps = [
-        ('data', 'make_demo_data', ['--out', root, '--scenes', str(SCENES), '--skip-existing'],
+        ('data', 'make_demo_data', ['--out', root, '--scenes', str(SCENES), '--samples', str(SAMPLES),
+                               '--workers', '2', '--skip-existing'],
          None),
         ('infos', 'create_data', ['--data-root', root, '--version', 'v1.0-mini'],
          f'{infos} exists' if osp.isfile(infos) else None),
@@ -154,7 +156,7 @@ def main(argv=None) -> int:
         started = time.time()
         timings.append((title, run_step(i, len(steps), title, tool, tool_argv)))
 
-    print(f'\n== TGRIP demo on the held-out scene (in %; tiny synthetic data; {args.numerics} '
+    print(f'\n== TGRIP demo on the test scene (in %; tiny synthetic data; {args.numerics} '
           'numerics) ==')
     with open(f'{BASE_DIR}/results.txt') as f:
         print(f.read().rstrip())

@@ -5,6 +5,7 @@ import os.path as osp
 from conftest import REPO_ROOT
 
 DEMO_TGRIP = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_tgrip.py')
+DEMO_BASELINE = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
 
 
 def test_train_step_rows_with_and_without_checkpointing(tmp_path):
@@ -29,7 +30,7 @@ def test_gather_backward_rows_interleave_the_backwards(tmp_path, monkeypatch):
                         row_sum(*args))
     monkeypatch.setattr(wrs.WeightedRowSum, 'backward', staticmethod(
         lambda ctx, grad: ran.append(ctx.backward_mode) or backward(ctx, grad)))
-    rows = bench_gather_backward(DEMO_TGRIP, repeats=1, device='cpu', cfg_options={
+    rows = bench_gather_backward(DEMO_BASELINE, repeats=1, device='cpu', cfg_options={
         'test_dataloader.dataset.data_root': f'{tmp_path}/'})
     assert [r['gather'] for r in rows] == [
         'row-sum backward (default)', 'embedding_bag backward',
@@ -43,3 +44,13 @@ def test_gather_backward_rows_interleave_the_backwards(tmp_path, monkeypatch):
     assert rows[1]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
     assert 'embedding_bag backward' in format_table(rows)
 
+
+
+def test_gather_backward_refuses_a_frozen_bev_encoder(tmp_path):
+    """The demo's stage 2 freezes the BEV encoder: nothing to time, said so."""
+    import pytest
+
+    from tgrip.benchmarking import bench_gather_backward
+    with pytest.raises(ValueError, match='BEV encoder is frozen'):
+        bench_gather_backward(DEMO_TGRIP, repeats=1, device='cpu', cfg_options={
+            'test_dataloader.dataset.data_root': f'{tmp_path}/'})

@@ -64,3 +64,20 @@ def test_bad_input(tmp_path):
         NuScenesBEVDataset(ann_file=str(tmp_path / 'missing.pkl'), bev_grid=LONG)
     with pytest.raises(ValueError, match='present frame'):
         NuScenesBEVDataset(ann_file='x.pkl', bev_grid=LONG, input_frames=(-2, -1))
+
+
+def test_scenes_keeps_the_named_scenes_only(infos_file, tmp_path):
+    ds = NuScenesBEVDataset(ann_file=infos_file, data_root=str(tmp_path), bev_grid=LONG,
+                            scenes=['scene-c'])
+    assert [ds.get_data_info(i)['token'] for i in range(len(ds))] == ['c-2']
+    both = NuScenesBEVDataset(ann_file=infos_file, data_root=str(tmp_path), bev_grid=LONG,
+                              scenes=('scene-c', 'scene-a'))
+    assert [both.get_data_info(i)['token'] for i in range(len(both))] == \
+        ['a-2', 'a-3', 'a-4', 'c-2']
+    assert NuScenesBEVDataset(ann_file=infos_file, data_root=str(tmp_path), bev_grid=LONG,
+                              scenes='scene-a').scenes == ('scene-a', )
+    with pytest.raises(ValueError, match=r"\['scene-x'\] are not in the file; its scenes are "
+                                         r"\['scene-a', 'scene-b', 'scene-c'\]"):
+        NuScenesBEVDataset(ann_file=infos_file, bev_grid=LONG, scenes=('scene-a', 'scene-x'))
+    with pytest.raises(ValueError, match='non-empty list of scene names'):
+        NuScenesBEVDataset(ann_file=infos_file, bev_grid=LONG, scenes=[])

@@ -19,7 +19,8 @@ DEMO_CFG = osp.join(REPO_ROOT, 'configs', '_base_', 'datasets', 'nus_bev_demo.py
 def build(demo_dataroot, split):
     cfg = resolve_config_refs(Config.fromfile(DEMO_CFG))
     init_default_scope('tgrip')
-    loader = cfg.train_dataloader if split == 'train' else cfg.val_dataloader
+    # the val infos' loader of the test scene: the generated dataroot's one val scene
+    loader = cfg.train_dataloader if split == 'train' else cfg.test_dataloader
     loader.dataset.data_root = demo_dataroot
     return DATASETS.build(loader.dataset)
 

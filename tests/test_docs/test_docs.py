@@ -54,6 +54,8 @@ RUN_BY_TESTS = {
         'test_test_tool_backend_gives_the_torch_metrics'),
     r'python tools/stream\.py \S+ \S+ --scene \S+ --backend ': (
         'tests/test_deployment/test_backend_tools.py', 'test_stream_tool_on_the_streaming_graphs'),
+    r'python tools/train\.py configs/demo/demo_baseline_curve\.py': (
+        'tests/test_tools/test_demo_curve.py', 'test_train_tool_runs_the_curve_config'),
     r'python tools/analysis_tools/bev_spectrum\.py configs/demo/': (
         'tests/test_tools/test_bev_spectrum.py', 'test_the_temporal_module_adds_the_patch_pattern'),
     r'python tools/analysis_tools/numerics_check\.py': (
@@ -323,7 +325,7 @@ def test_the_checks_catch_what_they_are_for(context):
         '```bash', '# needs nuScenes', 'python tools/train.py configs/baseline_long.py', '```',
         '```bash', '# needs a GPU', 'python tools/train.py configs/no_such_config.py', '```',
         '```bash', 'make demo', 'make no-such-target', '```',
-        '```bash', 'python tools/make_demo_data.py --out data/demo --scenes 7 --skip-existing',
+        '```bash', 'python tools/make_demo_data.py --out data/demo --scenes 10 --samples 16 --workers 2 --skip-existing',
         '```',
     ])
     found = {cmd: why for _, cmd, why in uncovered_commands(page, text, *context)}

@@ -106,3 +106,26 @@ def test_must_run_from_the_repository_root(tmp_path, monkeypatch):
     with pytest.raises(SystemExit, match='run from the repository root'):
         demo.main([])
     assert not osp.exists(tmp_path / 'work_dirs')
+
+
+def test_validation_and_test_scenes_are_held_out_and_apart(demo):
+    """Honest selection: the demo's validation scene (checkpoint selection, settings) and its
+    test scene (the table) are two different scenes of the val infos that the data step makes,
+    and neither is trained on."""
+    from tgrip.datasets.synthetic import split_scene_names
+    from tgrip.utils import load_config
+    made = split_scene_names(demo.SCENES)
+    argv = demo.demo_steps(demo.parse_args([]))[0][2]
+    assert argv[argv.index('--scenes') + 1] == str(demo.SCENES)
+    for config in (demo.BASELINE, demo.TGRIP):
+        cfg = load_config(config)
+        val, test = cfg.val_dataloader.dataset.scenes, cfg.test_dataloader.dataset.scenes
+        assert len(val) == len(test) == 1 and set(val).isdisjoint(test), config
+        assert set(val) | set(test) <= set(made['val']), config
+        assert cfg.val_dataloader.dataset.ann_file == cfg.test_dataloader.dataset.ann_file == \
+            'tgrip_infos_val.pkl'
+        assert not (set(val) | set(test)) & set(made['train'])
+    # stage 1 hands on the checkpoint chosen on the validation scene
+    (hook, ) = [h for h in load_config(demo.BASELINE).custom_hooks
+                if h['type'] == 'StageCheckpointHook']
+    assert hook.get('source', 'best') == 'best'

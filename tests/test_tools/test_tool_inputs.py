@@ -150,7 +150,7 @@ def test_visualize_keeps_data_named_files_inside_out_dir(tmp_path, demo_dataroot
     written = load_tool('visualize').main(
         [TINY, 'none', '--out-dir', str(out), '--indices', '0', '--cfg-options',
          f'test_dataloader.dataset.data_root={demo_dataroot}',
-         f'test_dataloader.dataset.ann_file={ann}'])
+         f'test_dataloader.dataset.ann_file={ann}', 'test_dataloader.dataset.scenes=None'])
     assert len(written) == 2  # one PNG, one GIF
     for path in written:
         real = osp.realpath(path)

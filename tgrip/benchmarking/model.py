@@ -301,6 +301,11 @@ def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, devic
     cfg = load_config(config, cfg_options)
     init_default_scope(cfg.get('default_scope', 'tgrip'))
     model, inputs, source = _training_model(cfg, dev)
+    if not any(p.requires_grad for name, p in model.named_parameters()
+               if 'bev_encoder' in name.split('.')):
+        raise ValueError(f'{config}: the BEV encoder is frozen (model.frozen_modules), so no '
+                         'deformable attention runs a backward to time; use a config that '
+                         'trains it (e.g. configs/demo/demo_baseline.py)')
 
     def step(net):
         net.zero_grad(set_to_none=True)

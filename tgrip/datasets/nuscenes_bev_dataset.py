@@ -38,6 +38,9 @@ class NuScenesBEVDataset(BaseDataset):
         input_frames: frame offsets (relative to the present) of the network inputs.
         output_frames: frame offsets of the predicted / supervised frames.
         data_prefix: ``dict(img='')``: folder of the images relative to ``data_root``.
+        scenes: names of the scenes to keep (e.g. ``('scene-0103',)``: a validation and a test
+            scene from one info file); None keeps every scene. A name the file lacks is an
+            error that lists the file's scenes.
         **kwargs: the rest of mmengine's ``BaseDataset`` (``pipeline``, ``indices``,
             ``test_mode``, ``serialize_data`` ...).
 
@@ -55,6 +58,7 @@ class NuScenesBEVDataset(BaseDataset):
                  input_frames: Sequence[int] = (-2, -1, 0),
                  output_frames: Sequence[int] = (-1, 0, 1, 2, 3, 4),
                  data_prefix: Optional[dict] = None,
+                 scenes: Optional[Sequence[str]] = None,
                  **kwargs):
         if bev_grid is None:
             raise ValueError(f'{type(self).__name__} ({ann_file}): bev_grid is not set. A config '
@@ -69,6 +73,12 @@ class NuScenesBEVDataset(BaseDataset):
         if list(self.input_frames) != sorted(self.input_frames) or \
                 list(self.output_frames) != sorted(self.output_frames):
             raise ValueError('input_frames and output_frames must be increasing')
+        if isinstance(scenes, str):
+            scenes = (scenes, )
+        if scenes is not None and (not scenes or not all(isinstance(n, str) for n in scenes)):
+            raise ValueError(f'{type(self).__name__} ({ann_file}): scenes must be None or a '
+                             f'non-empty list of scene names, got {scenes!r}')
+        self.scenes = None if scenes is None else tuple(scenes)
         self._samples: List[bytes] = []
         super().__init__(ann_file=ann_file, data_prefix=data_prefix or dict(img=''), **kwargs)
         self._metainfo.update(bev_grid=self.bev_grid, input_frames=self.input_frames,
@@ -82,6 +92,8 @@ class NuScenesBEVDataset(BaseDataset):
                                if k not in ('categories', 'cam_order')})
         samples = infos['data_list']
         check_calibration(samples, self.ann_file)
+        if self.scenes is not None:
+            samples = self._keep_scenes(samples)
 
         lo = min(self.input_frames + self.output_frames)
         hi = max(self.input_frames + self.output_frames)
@@ -118,6 +130,16 @@ class NuScenesBEVDataset(BaseDataset):
         # Per-sample infos are pickled once, so workers share them without copy-on-read growth.
         self._samples = [pickle.dumps(s, protocol=pickle.HIGHEST_PROTOCOL) for s in samples]
         return windows
+
+    def _keep_scenes(self, samples: List[dict]) -> List[dict]:
+        """The samples of the scenes named by ``scenes`` (in the file's order)."""
+        present = list(dict.fromkeys(s['scene_name'] for s in samples))
+        missing = [n for n in self.scenes if n not in present]
+        if missing:
+            raise ValueError(f'"{self.ann_file}": scenes {missing} are not in the file; its '
+                             f'scenes are {present}')
+        keep = set(self.scenes)
+        return [s for s in samples if s['scene_name'] in keep]
 
     def _check_pipeline_coverage(self, samples: List[dict], windows: List[dict]) -> None:
         """Show the pipeline steps that look up per-sample data the present samples that have

@@ -6,7 +6,7 @@
 For each seed, as ``make demo`` does after its data steps (``data/demo`` and its semantic cache
 must exist: run ``make demo`` first): stage 1 trains ``configs/demo/demo_baseline.py``, stage 2
 trains ``configs/demo/demo_tgrip.py`` from that seed's stage 1, and ``tools/test.py`` scores
-both on the held-out scene. The seed is ``randomness.seed`` (initialisation, augmentation, data
+both on the test scene. The seed is ``randomness.seed`` (initialisation, augmentation, data
 order). Prints IoU and VPQ of both stages per seed, with mean and sample standard deviation,
 and the semantic top-1 of stage 2 per class, in %; ``--out`` stores them as fractions, and
 ``--from-json`` prints a stored file again. Seed 0 repeats ``make demo``'s own run.
@@ -119,7 +119,7 @@ def main(argv=None):
     per_seed = {seed: run_seed(seed, osp.join(args.work_dir, f'seed{seed}'))
                 for seed in args.seeds}
     summary = summarise(per_seed)
-    print(f'\n== demo, {len(per_seed)} seeds, held-out scene, {args.numerics} numerics (in %) ==')
+    print(f'\n== demo, {len(per_seed)} seeds, test scene, {args.numerics} numerics (in %) ==')
     print(format_tables(per_seed, summary))
     if args.out:
         with open(args.out, 'w') as f:

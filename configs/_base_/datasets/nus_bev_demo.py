@@ -2,6 +2,9 @@
 _base_ = ['./nus_bev.py', '../ranges/long.py']
 data_root = 'data/demo/'
 bev_grid = dict(xbound=(-40.0, 40.0, 1.0), ybound=(-40.0, 40.0, 1.0))
+# centre-NMS window of 3 cells of 1 m, not the long range's 5 of 0.5 m: chosen on the
+# validation scene (docs/benchmarks.md, "What limits the demo")
+nms_kernel = 3
 image_size = (112, 200)
 
 train_pipeline = [
@@ -21,7 +24,13 @@ test_pipeline = [
 train_dataloader = dict(
     batch_size=1, num_workers=0, persistent_workers=False,
     dataset=dict(data_root=data_root, pipeline=train_pipeline))
+# two held-out scenes of the val infos: validation (every choice: settings, the checkpoint to
+# keep) and test (the reported table only)
+val_scenes = ['scene-0916']
+test_scenes = ['scene-0103']
 val_dataloader = dict(
     batch_size=1, num_workers=0, persistent_workers=False,
-    dataset=dict(data_root=data_root, pipeline=test_pipeline))
-test_dataloader = val_dataloader
+    dataset=dict(data_root=data_root, pipeline=test_pipeline, scenes=val_scenes))
+test_dataloader = dict(
+    batch_size=1, num_workers=0, persistent_workers=False,
+    dataset=dict(data_root=data_root, pipeline=test_pipeline, scenes=test_scenes))

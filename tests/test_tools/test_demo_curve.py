@@ -1,0 +1,33 @@
+"""configs/demo/demo_baseline_curve.py (docs/benchmarks.md, "What limits the demo"): the demo's
+stage 1 with more epochs and a validation after each, and tools/train.py runs it."""
+import os.path as osp
+
+from conftest import REPO_ROOT
+from fixtures.tools import load_tool
+from tgrip.utils import load_config
+
+CURVE = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline_curve.py')
+BASELINE = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
+
+
+def test_the_curve_is_the_demo_stage_1_trained_longer():
+    curve, demo = load_config(CURVE), load_config(BASELINE)
+    assert curve.train_cfg.max_epochs == 6 > demo.train_cfg.max_epochs
+    assert curve.train_cfg.val_interval == 1
+    assert curve.param_scheduler[0].end == 6 and curve.param_scheduler[0].eta_max == demo.lr
+    for key in ('model', 'train_dataloader', 'val_dataloader', 'test_dataloader',
+                'optim_wrapper', 'nms_kernel', 'randomness'):
+        assert curve.get(key) == demo.get(key), key
+
+
+def test_train_tool_runs_the_curve_config(demo_dataroot, tmp_path):
+    """One epoch of two windows on the conftest dataroot (its one val scene), validated."""
+    root = demo_dataroot.rstrip('/') + '/'
+    work = tmp_path / 'curve'
+    load_tool('train').main([
+        CURVE, '--work-dir', str(work), '--cfg-options', 'train_cfg.max_epochs=1',
+        'param_scheduler.0.end=1', f'train_dataloader.dataset.data_root={root}',
+        'train_dataloader.dataset.indices=2', f'val_dataloader.dataset.data_root={root}',
+        'val_dataloader.dataset.scenes=None'])
+    assert (work / 'epoch_1.pth').is_file()
+    assert list(work.glob('best_bev_vpq_epoch_1.pth'))
