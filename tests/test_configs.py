@@ -80,6 +80,11 @@ def is_stage2(cfg):
     return cfg.model.get('semantic_head') is not None
 
 
+def is_control(cfg):
+    """A stage-2 schedule without the semantic head (configs/demo/demo_tgrip_no_head.py)."""
+    return not is_stage2(cfg) and cfg.get('stage1_config') is not None
+
+
 def tiny_swap(cfg):
     """The config's model with the tiny backbone / encoder / heads, keeping what configs vary:
     grid, post-processing, semantic head width (on the tiny head's input), losses."""
@@ -175,6 +180,9 @@ def test_config_is_consistent_and_builds(path):
             assert cfg.model.bev_neck.type == 'BEVResUNet'
             assert cfg.model.bev_encoder.projection == 'official'
             return  # the tiny swap below would drop what makes these configs official
+    else:
+        assert 'LoadSemanticTargets' not in train_types
+    if is_stage2(cfg) or is_control(cfg):
         # stage 2 initialises from the stage-1 config's published checkpoint, same grid
         stage1 = cfg.stage1_config
         stage1_path = osp.join(REPO_ROOT, stage1)
@@ -188,7 +196,6 @@ def test_config_is_consistent_and_builds(path):
         assert cfg.load_from == f'work_dirs/{stem}/{s1_hook[0].filename}'
         assert 'StageCheckpointHook' not in hooks
     else:
-        assert 'LoadSemanticTargets' not in train_types
         assert hooks == ['StageCheckpointHook']
         assert cfg.load_from is None
 

@@ -49,8 +49,9 @@ import json
 from mmengine.config import DictAction
 
 from tgrip.benchmarking import (THREAD_SETTINGS, bench_backends, bench_contention, bench_data,
-                                bench_gather_backward, bench_metric, bench_model, bench_teacher,
-                                bench_train_step, format_table, machine)
+                                bench_gather_backward, bench_history_no_grad, bench_metric,
+                                bench_model, bench_teacher, bench_train_step, format_table,
+                                machine)
 
 
 def parse_args(argv=None):
@@ -109,6 +110,10 @@ def parse_args(argv=None):
                         help='--model: one training step with each gather backward of the '
                         'deformable attention (gather_backward auto, builtin = '
                         'F.embedding_bag\'s own, chunked), interleaved over --repeats rounds')
+    parser.add_argument('--history-no-grad', action='store_true',
+                        help='--model: one training step of the config\'s model built with '
+                        'model.history_no_grad False and True (past frames without a graph), '
+                        'interleaved over --repeats rounds')
     parser.add_argument('--threads', type=int, default=None,
                         help='torch intra-op threads (default: torch\'s); 1 gives stable CPU '
                         'figures on a shared machine')
@@ -153,6 +158,9 @@ def main(argv=None):
             rows += bench_train_step(args.model, args.cfg_options, args.device)
         if args.gather_backward:
             rows += bench_gather_backward(args.model, args.repeats, args.cfg_options,
+                                          args.device)
+        if args.history_no_grad:
+            rows += bench_history_no_grad(args.model, args.repeats, args.cfg_options,
                                           args.device)
     if args.metric:
         rows += bench_metric(args.metric, args.windows, args.repeats, args.cfg_options)

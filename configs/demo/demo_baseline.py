@@ -6,7 +6,7 @@ _base_ = ['../_base_/datasets/nus_bev_demo.py', '../_base_/models/tgrip_demo.py'
 train_pipeline = [t for t in _base_.train_pipeline if t['type'] != 'BEVRigidAug']
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 
-max_epochs = 1  # 80 iterations over 80 windows
+max_epochs = 2  # 160 iterations over 80 windows
 lr = 6e-3  # chosen on the validation scene (docs/benchmarks.md, "Demo settings")
 optim_wrapper = dict(optimizer=dict(lr=lr))
 param_scheduler = [dict(_base_.one_cycle, eta_max=lr, end=max_epochs)]

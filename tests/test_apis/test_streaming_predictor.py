@@ -97,11 +97,13 @@ def test_the_predictor_asks_for_frame_features_and_leaves_the_model_alone(model_
             assert calls == [6] * 9  # 3 frames of 6 images, three times
             calls.clear()
             model.extract_img_feats(imgs, per_frame=False)
-            trained.extract_img_feats(imgs)  # training: one call (batch-norm statistics)
+            # training: never per frame; the demo model (history_no_grad) calls the backbone
+            # once for the past frames and once for the present one
+            trained.extract_img_feats(imgs)
     finally:
         for hook in hooks:
             hook.remove()
-    assert calls == [18, 18]
+    assert trained.history_no_grad and calls == [18, 12, 6]
     for w, d, f in zip(window, default, zip(*frame)):
         assert torch.equal(w, torch.cat(f, 1)) and torch.equal(w, d)
 

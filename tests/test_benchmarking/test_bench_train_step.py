@@ -1,5 +1,6 @@
 """tgrip.benchmarking: one training step with and without activation checkpointing, and the
-deformable attention's gather backwards timed in alternation (demo config, one round)."""
+deformable attention's gather backwards and the past frames without a graph timed in alternation
+(demo config, one round)."""
 import os.path as osp
 
 from conftest import REPO_ROOT
@@ -36,11 +37,12 @@ def test_gather_backward_rows_interleave_the_backwards(tmp_path, monkeypatch):
         'row-sum backward (default)', 'embedding_bag backward',
         'row-sum backward, chunked index_add_ (other devices)']
     # every variant's gathers asked for its backward, once per gather of each of 2 rounds;
-    # ours ran for 'auto' and 'chunked' only (the builtin one is F.embedding_bag's)
+    # ours ran for 'auto' and 'chunked' only (the builtin one is F.embedding_bag's), for the
+    # present frame's gathers: the demo model runs its 2 past frames without a graph
     per_mode = {mode: asked.count(mode) for mode in ('auto', 'builtin', 'chunked')}
     assert set(asked) == set(per_mode) and len(set(per_mode.values())) == 1
     assert sorted(set(ran)) == ['auto', 'chunked']
-    assert ran.count('auto') == ran.count('chunked') == per_mode['auto']
+    assert ran.count('auto') == ran.count('chunked') == per_mode['auto'] // 3
     assert rows[1]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
     assert 'embedding_bag backward' in format_table(rows)
 
@@ -54,3 +56,28 @@ def test_gather_backward_refuses_a_frozen_bev_encoder(tmp_path):
     with pytest.raises(ValueError, match='BEV encoder is frozen'):
         bench_gather_backward(DEMO_TGRIP, repeats=1, device='cpu', cfg_options={
             'test_dataloader.dataset.data_root': f'{tmp_path}/'})
+
+
+def test_history_no_grad_rows_time_the_model_without_and_with_it(tmp_path, monkeypatch):
+    """--history-no-grad: the config's model built with history_no_grad False and True (the
+    demo model has True) in alternation; the second really runs its past frames without a
+    graph (backbone calls recorded, not timed)."""
+    import torch
+
+    from tgrip.benchmarking import bench_history_no_grad, format_table
+    from tgrip.models import TGRIP
+    calls = []
+    backbone_neck = TGRIP._backbone_neck
+
+    def recorded(self, imgs):
+        calls.append((self.history_no_grad, imgs.shape[1], torch.is_grad_enabled()))
+        return backbone_neck(self, imgs)
+    monkeypatch.setattr(TGRIP, '_backbone_neck', recorded)
+    options = {'test_dataloader.dataset.data_root': f'{tmp_path}/'}
+    rows = bench_history_no_grad(DEMO_BASELINE, repeats=1, device='cpu', cfg_options=options)
+    assert [r['history'] for r in rows] == ['history_no_grad=False (every frame with a graph)',
+                                           'history_no_grad=True']
+    # 2 rounds (one warm-up) x (False: 3 frames in one call; True: 2 without grad, then 1)
+    assert calls == 2 * [(False, 3, True), (True, 2, False), (True, 1, True)]
+    assert rows[0]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
+    assert 'past frames: history_no_grad=True' in format_table(rows)

@@ -47,6 +47,9 @@ RUN_BY_TESTS = {
     r'python tools/benchmark\.py --model configs/demo/\S+ --gather-backward': (
         'tests/test_benchmarking/test_bench_train_step.py',
         'test_gather_backward_rows_interleave_the_backwards'),
+    r'python tools/benchmark\.py --model configs/demo/\S+ --history-no-grad': (
+        'tests/test_benchmarking/test_bench_train_step.py',
+        'test_history_no_grad_rows_time_the_model_without_and_with_it'),
     r'python tools/deployment/export_onnx\.py ': (
         'tests/test_deployment/test_onnx_export.py', 'test_export_tool_cli'),
     r'python tools/test\.py \S+ \S+ --backend ': (

@@ -256,6 +256,53 @@ def test_frozen_modules_get_no_gradient_and_keep_their_statistics():
         build(semantic_cfg(frozen_modules=['backbon']))
 
 
+def _image_grads(model, batch):
+    """Train-mode outputs and d(loss)/d(images), the children in eval mode (batch norm,
+    dropout, drop path as at inference), so that one and two backbone calls compute the same
+    values."""
+    model.train()
+    for child in model.children():
+        child.eval()
+    inputs = model.data_preprocessor(batch, True)['inputs']
+    imgs = inputs['imgs'].detach().requires_grad_(True)
+    outputs = model._forward(dict(inputs, imgs=imgs))
+    sum(v.square().mean() for v in outputs.values()).backward()
+    return outputs, imgs.grad
+
+
+def test_history_no_grad_trains_the_trunk_through_the_present_frame_only():
+    batch = collate([make_window(seed=0)])
+    plain = build(tiny_model_cfg())
+    fast = build(tiny_model_cfg(history_no_grad=True))
+    assert fast.bev_encoder.history_no_grad and not plain.bev_encoder.history_no_grad
+    fast.load_state_dict(plain.state_dict())
+    calls = []  # (images, grad mode) of every backbone call
+    for model in (plain, fast):
+        model.backbone.register_forward_hook(
+            lambda m, args, out: calls.append((args[0].shape[0], torch.is_grad_enabled())))
+    out_plain, grad_plain = _image_grads(plain, batch)
+    assert calls == [(18, True)]  # 3 frames x 6 cameras, one call
+    out_fast, grad_fast = _image_grads(fast, batch)
+    assert calls[1:] == [(12, False), (6, True)]  # the past frames build no graph
+    for key in out_plain:  # the same forward, in two backbone calls
+        torch.testing.assert_close(out_fast[key], out_plain[key], rtol=1e-4, atol=1e-5)
+    # the past frames' images get no gradient, the present frame's the same one
+    assert bool(grad_plain[:, :-1].abs().sum() > 0)
+    assert bool((grad_fast[:, :-1] == 0).all())
+    torch.testing.assert_close(grad_fast[:, -1], grad_plain[:, -1], rtol=1e-3, atol=1e-7)
+    # every network parameter still learns (through the present frame)
+    dead = [n for n in dead_parameters(fast) if not n.startswith('loss_weighting.')]
+    assert not dead, f'{len(dead)} trainable parameters without gradient: {dead}'
+    # eval mode runs the batched forward; a contradicting encoder setting is refused
+    fast.eval()
+    with torch.no_grad():
+        inputs = fast.data_preprocessor(batch, False)['inputs']
+        torch.testing.assert_close(fast._forward(inputs)['segmentation'],
+                                   plain.eval()._forward(inputs)['segmentation'])
+    with pytest.raises(ValueError, match='bev_encoder.history_no_grad=False'):
+        build(tiny_model_cfg(history_no_grad=True, bev_encoder=dict(history_no_grad=False)))
+
+
 def test_semantic_targets_missing_or_mismatched_is_a_clear_error():
     model = build(semantic_cfg()).train()
     data = model.data_preprocessor(collate([make_window()]), True)

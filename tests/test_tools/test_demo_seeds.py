@@ -46,3 +46,48 @@ def test_a_stored_run_prints_its_tables_again(tmp_path, capsys):
     stored.write_text(json.dumps(dict(per_seed=per_seed, summary=tool.summarise(per_seed))))
     tool.main(['--from-json', str(stored)])
     assert '| 0 | 50.00 | 20.00 | 60.00 | 25.00 | nan |' in capsys.readouterr().out
+
+
+def test_the_control_gives_stage_2_against_the_same_training_without_the_head():
+    tool = load_tool('analysis_tools/demo_seeds')
+    per_seed = {
+        0: dict(stage1={'bev/iou': 0.20, 'bev/vpq': 0.01},
+                stage2={'bev/iou': 0.30, 'bev/vpq': 0.05, 'sem/top1': 0.6},
+                control={'bev/iou': 0.28, 'bev/vpq': 0.06}),
+        1: dict(stage1={'bev/iou': 0.10, 'bev/vpq': 0.02},
+                stage2={'bev/iou': 0.25, 'bev/vpq': 0.03, 'sem/top1': 0.5},
+                control={'bev/iou': 0.21, 'bev/vpq': 0.01}),
+    }
+    summary = tool.summarise(per_seed)
+    assert summary['control bev/iou']['mean'] == pytest.approx(0.245)
+    diffs = [0.30 - 0.28, 0.25 - 0.21]
+    assert summary['stage2 - control bev/iou']['mean'] == pytest.approx(statistics.mean(diffs))
+    assert summary['stage2 - control bev/iou']['std'] == pytest.approx(statistics.stdev(diffs))
+    assert summary['stage2 - stage1 bev/vpq']['mean'] == pytest.approx(0.025)
+    table = tool.format_tables(per_seed, summary)
+    assert '| 1 | 10.00 | 2.00 | 25.00 | 3.00 | 50.00 | 21.00 | 1.00 |' in table
+    assert table.splitlines()[1] == '|---' * 8 + '|'
+    # a run without the control (a file stored before it) has no control rows
+    del per_seed[0]['control']
+    assert not any('control' in k for k in tool.summarise(per_seed))
+
+
+def test_the_control_config_is_stage_2_without_the_head():
+    import os.path as osp
+
+    from conftest import REPO_ROOT
+    from tgrip.utils import load_config
+    tgrip, control = (load_config(osp.join(REPO_ROOT, 'configs', 'demo', name)) for name in
+                      ('demo_tgrip.py', 'demo_tgrip_no_head.py'))
+    assert control.model.semantic_head is None and tgrip.model.semantic_head is not None
+    assert control.model.test_cfg.semantic is False
+    for key in ('backbone', 'neck', 'bev_encoder', 'temporal', 'head', 'frozen_modules',
+                'loss_weighting', 'postprocess', 'history_no_grad'):
+        assert control.model.get(key) == tgrip.model.get(key), key
+    for key in ('optim_wrapper', 'param_scheduler', 'train_cfg', 'load_from', 'stage1_config',
+                'randomness', 'val_dataloader'):
+        assert control.get(key) == tgrip.get(key), key
+    no_targets = [t for t in tgrip.train_dataloader.dataset.pipeline
+                  if t['type'] != 'LoadSemanticTargets']
+    assert control.train_dataloader.dataset.pipeline == no_targets
+    assert [m.type for m in control.test_evaluator] == ['BEVInstanceMetric']

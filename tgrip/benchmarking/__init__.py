@@ -9,11 +9,12 @@ from .backends import BENCH_BACKENDS, bench_backends
 from .contention import THREAD_SETTINGS, bench_contention
 from .data import bench_data
 from .metric import bench_metric
-from .model import bench_gather_backward, bench_model, bench_train_step
+from .model import (bench_gather_backward, bench_history_no_grad, bench_model,
+                    bench_train_step)
 from .report import format_table, machine
 from .teacher import NUSCENES_TRAINVAL, bench_teacher, store_bytes
 
 __all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step',
-           'bench_gather_backward', 'bench_metric', 'bench_contention', 'THREAD_SETTINGS',
-           'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL', 'bench_backends',
-           'BENCH_BACKENDS']
+           'bench_gather_backward', 'bench_history_no_grad', 'bench_metric', 'bench_contention',
+           'THREAD_SETTINGS', 'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL',
+           'bench_backends', 'BENCH_BACKENDS']

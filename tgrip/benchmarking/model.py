@@ -12,7 +12,8 @@ from tgrip.utils.config_loading import load_config
 from .device import _accelerator, _cpu_peak_end, _cpu_peak_start, default_device
 from .inputs import _model_inputs
 
-__all__ = ['bench_model', 'bench_train_step', 'bench_gather_backward', 'streaming_step',
+__all__ = ['bench_model', 'bench_train_step', 'bench_gather_backward',
+           'bench_history_no_grad', 'streaming_step',
            'compile_model', 'default_device']
 
 
@@ -307,6 +308,21 @@ def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, devic
                          'deformable attention runs a backward to time; use a config that '
                          'trains it (e.g. configs/demo/demo_baseline.py)')
 
+    variants = (('row-sum backward (default)', model),
+                ('embedding_bag backward', attention_twin(cfg, model, gather_backward='builtin')),
+                ('row-sum backward, chunked index_add_ (other devices)',
+                 attention_twin(cfg, model, gather_backward='chunked')))
+    times = _interleaved_steps(variants, inputs, repeats, dev, acc)
+    return _step_rows(config, 'gather', variants, times, variants[1][0], model, inputs, source,
+                      dev)
+
+
+def _interleaved_steps(variants, inputs, repeats: int, dev, acc) -> dict:
+    """Milliseconds of one proxy training step per ``(name, model)`` variant, the variants
+    alternated: ``repeats`` timed rounds after one warm-up round, the same seed per round for
+    all (the same dropout masks)."""
+    import torch
+
     def step(net):
         net.zero_grad(set_to_none=True)
         start = time.perf_counter()
@@ -315,25 +331,53 @@ def bench_gather_backward(config: str, repeats: int = 3, cfg_options=None, devic
             acc.synchronize(dev)
         return 1000.0 * (time.perf_counter() - start)
 
-    variants = (('row-sum backward (default)', model),
-                ('embedding_bag backward', attention_twin(cfg, model, gather_backward='builtin')),
-                ('row-sum backward, chunked index_add_ (other devices)',
-                 attention_twin(cfg, model, gather_backward='chunked')))
     times = {name: [] for name, _ in variants}
     for round_ in range(repeats + 1):
         for name, net in variants:
-            torch.manual_seed(round_)  # the same dropout masks for all
+            torch.manual_seed(round_)
             elapsed = step(net)
             if round_:  # the first round warms up
                 times[name].append(elapsed)
-    base = statistics.median(times[variants[1][0]])
+    return times
+
+
+def _step_rows(config, key, variants, times, base_name, model, inputs, source, dev) -> list:
+    """One row per variant (``key`` = its name): median, rounds, ratio to ``base_name``."""
+    base = statistics.median(times[base_name])
     rows = []
     for name, _ in variants:
         median = statistics.median(times[name])
-        rows.append(dict(section='model', config=osp.basename(config), mode='train_step',
-                         gather=name, batch_size=1, device=dev.type, inputs=source,
-                         img_hw=tuple(inputs['imgs'].shape[-2:]),
-                         bev_size=tuple(model.bev_size), latency_ms=median,
-                         rounds_ms=[round(t) for t in times[name]],
-                         ratio=median / base))
+        rows.append({'section': 'model', 'config': osp.basename(config), 'mode': 'train_step',
+                     key: name, 'batch_size': 1, 'device': dev.type, 'inputs': source,
+                     'img_hw': tuple(inputs['imgs'].shape[-2:]),
+                     'bev_size': tuple(model.bev_size), 'latency_ms': median,
+                     'rounds_ms': [round(t) for t in times[name]], 'ratio': median / base})
     return rows
+
+
+def bench_history_no_grad(config: str, repeats: int = 3, cfg_options=None, device=None) -> list:
+    """One training step (as :func:`bench_train_step`, no activation checkpointing) of the
+    config's model built with ``history_no_grad=False`` (every frame with a graph) and with
+    ``True`` (the past frames through backbone, neck and BEV encoder without one; ``TGRIP``),
+    whatever the config sets, interleaved: ``repeats`` rounds after one untimed step of each,
+    one process, the same weights and inputs; rows give the median, every round and the ratio
+    to ``False``."""
+    import torch
+    from mmengine.registry import init_default_scope
+
+    from tgrip.registry import MODELS
+    from tgrip.utils import register_all_modules
+    register_all_modules(init_default_scope=False)
+    dev = torch.device(device) if device else default_device()
+    acc = _accelerator(dev)
+    cfg = load_config(config, dict(cfg_options or {}, **{'model.history_no_grad': False}))
+    init_default_scope(cfg.get('default_scope', 'tgrip'))
+    model, inputs, source = _training_model(cfg, dev)
+    twin = MODELS.build(dict(copy.deepcopy(dict(cfg.model)), history_no_grad=True))
+    twin.load_state_dict(model.state_dict())
+    twin = twin.to(dev).train()
+    variants = (('history_no_grad=False (every frame with a graph)', model),
+                ('history_no_grad=True', twin))
+    times = _interleaved_steps(variants, inputs, repeats, dev, acc)
+    return _step_rows(config, 'history', variants, times, variants[0][0], model, inputs, source,
+                      dev)

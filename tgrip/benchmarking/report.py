@@ -67,6 +67,13 @@ def format_table(rows) -> str:
                          f'deformable-attention gather: {r["gather"]} | median '
                          f'{r["latency_ms"]:.0f} ms = {r["ratio"]:.2f}x the embedding_bag '
                          f'backward (rounds {r["rounds_ms"]} ms, interleaved) |')
+        elif r['section'] == 'model' and r['mode'] == 'train_step' and 'history' in r:
+            lines.append(f'| model | {r["config"]} | one training step, batch '
+                         f'{r["batch_size"]}, {r["device"]}, imgs {r["img_hw"][0]}x'
+                         f'{r["img_hw"][1]}, BEV {r["bev_size"][0]}x{r["bev_size"][1]}, '
+                         f'past frames: {r["history"]} | median {r["latency_ms"]:.0f} ms = '
+                         f'{r["ratio"]:.2f}x without it (rounds {r["rounds_ms"]} ms, '
+                         'interleaved) |')
         elif r['section'] == 'model' and r['mode'] == 'train_step':
             lines.append(f'| model | {r["config"]} | one training step, batch '
                          f'{r["batch_size"]}, {r["device"]}, imgs {r["img_hw"][0]}x'

@@ -17,7 +17,6 @@ the baseline. ``tools/export.py`` writes a checkpoint without it and without the
 parts.
 """
 import copy
-import difflib
 from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import torch
@@ -28,16 +27,13 @@ from torch import Tensor, nn
 from tgrip.geometry.bev_grid import bev_grid_size
 from tgrip.registry import MODELS
 from tgrip.structures import BEVDataSample
-from .utils import ego_motion_vectors, predict_instances
+from .utils import check_test_cfg, ego_motion_vectors, predict_instances
 
 __all__ = ['TGRIP', 'TRAINING_ONLY_PREFIXES', 'LOSS_TERMS_ATTR']
 
 # attribute of the summed loss that carries the logged terms (the optimizer wrapper's
 # non-finite check names the terms that went NaN / inf)
 LOSS_TERMS_ATTR = 'loss_terms'
-
-# former test_cfg keys of the CPU inference rewrites (now tgrip.apis.optimize_for_inference)
-MOVED_TEST_CFG_KEYS = ('fold_bn', 'winograd', 'fast_gelu')
 
 # state-dict prefixes of the parts an inference model does not need (tools/export.py drops them;
 # the loss modules hold no state)
@@ -92,6 +88,11 @@ class TGRIP(BaseModel):
             are refused when True, dropped when False).
         img_feats_per_frame (bool): in eval mode the backbone runs one frame at a time, so the
             forward equals the streaming predictor's bit for bit. Default False.
+        history_no_grad (bool): in training, the past frames run through backbone, neck and BEV
+            encoder under ``torch.no_grad()`` (BEVFormer's history BEV), so only the present
+            frame trains the trunk; a demo step costs about 0.77x (docs/benchmarks.md). Two
+            backbone calls a step, each with its own batch-norm statistics. Sets the encoder's
+            ``history_no_grad``; eval mode is unchanged. Default False.
         frozen_modules (sequence of str): children kept fixed in training (e.g. ``('backbone',
             'neck', 'bev_encoder')``): no gradients (``requires_grad=False``, so autograd does
             not record their forward and skips their backward) and always in eval mode
@@ -113,6 +114,7 @@ class TGRIP(BaseModel):
                  postprocess: Optional[dict] = None,
                  test_cfg: Optional[dict] = None,
                  img_feats_per_frame: bool = False,
+                 history_no_grad: bool = False,
                  frozen_modules: Sequence[str] = (),
                  data_preprocessor: Optional[Union[dict, nn.Module]] = None,
                  init_cfg: Optional[dict] = None) -> None:
@@ -138,6 +140,13 @@ class TGRIP(BaseModel):
                                  f'({self.bev_size[0]} x {self.bev_size[1]} cells): leave it '
                                  'unset')
 
+        self.history_no_grad = bool(history_no_grad)
+        if self.history_no_grad:
+            if bev_encoder.get('history_no_grad') is False:
+                raise ValueError('TGRIP: history_no_grad=True but bev_encoder.history_no_grad='
+                                 'False; leave the encoder\'s unset (the detector sets it)')
+            bev_encoder = dict(bev_encoder, history_no_grad=True)
+
         self.backbone = MODELS.build(_cfg(backbone))
         self.neck = MODELS.build(_cfg(neck))
         self.bev_encoder = MODELS.build(dict(bev_encoder, bev_grid=self.bev_grid))
@@ -159,33 +168,13 @@ class TGRIP(BaseModel):
             self.loss_weighting = MODELS.build(dict(_cfg(loss_weighting), names=names))
 
         self.postprocess_cfg = _cfg(postprocess) or {}
-        self.test_cfg = self._check_test_cfg(_cfg(test_cfg) or {})
+        self.test_cfg = check_test_cfg(_cfg(test_cfg) or {})
         if self.postprocess_cfg.get('nms_kernel', 0) is None:
             self.postprocess_cfg.setdefault('spatial_extent',
                                             float(max(abs(v) for v in self.bev_grid['xbound'][:2])))
         self.frozen_modules = self._check_frozen(frozen_modules)
         for name in self.frozen_modules:
             getattr(self, name).requires_grad_(False)
-
-    @staticmethod
-    def _check_test_cfg(test_cfg: dict) -> dict:
-        """``test_cfg`` checked (see the class docstring), without the former rewrite keys."""
-        for key in MOVED_TEST_CFG_KEYS:
-            value = test_cfg.pop(key, False)
-            if value is not False:  # the advice: the optimisation step of the tools / apis
-                raise ValueError(f'TGRIP: test_cfg.{key}={value!r} is no model switch: remove '
-                                 f'it and use `--optimize {key}` (tools/test.py, tools/stream.py)'
-                                 f' or tgrip.apis.init_model(..., optimize=dict({key}=True))')
-        if 'postprocess' in test_cfg:  # one home for the post-processing settings
-            raise ValueError('TGRIP: test_cfg.postprocess is not read; set model.postprocess '
-                             '(e.g. --cfg-options model.postprocess.conf_threshold=0.2)')
-        for key in test_cfg:
-            if key != 'semantic':
-                near = difflib.get_close_matches(str(key), ('semantic', ), n=1)
-                raise ValueError(f'TGRIP: unknown test_cfg key {key!r}'
-                                 + (f'; did you mean {near[0]!r}?' if near else '')
-                                 + ' (known: semantic)')
-        return test_cfg
 
     def _check_frozen(self, names: Sequence[str]) -> Tuple[str, ...]:
         if isinstance(names, str):
@@ -222,12 +211,22 @@ class TGRIP(BaseModel):
         """
         if imgs.dim() != 6:
             raise ValueError(f'TGRIP: imgs must be (B, T_in, N, 3, H, W), got {tuple(imgs.shape)}')
-        b, t, n = imgs.shape[:3]
+        t = imgs.shape[1]
         if per_frame is None:
             per_frame = self.img_feats_per_frame and not self.training
         if per_frame and t > 1:
-            frames = [self.extract_img_feats(imgs[:, i:i + 1], False) for i in range(t)]
+            frames = [self._backbone_neck(imgs[:, i:i + 1]) for i in range(t)]
             return [torch.cat(level, 1) for level in zip(*frames)]
+        if self.history_no_grad and self.training and t > 1:
+            # past frames without a graph: one backbone call for them, one for the present
+            with torch.no_grad():
+                past = self._backbone_neck(imgs[:, :-1])
+            return [torch.cat(level, 1) for level in zip(past, self._backbone_neck(imgs[:, -1:]))]
+        return self._backbone_neck(imgs)
+
+    def _backbone_neck(self, imgs: Tensor) -> List[Tensor]:
+        """(B, T, N, 3, H, W) -> per level (B, T, N, C, H_f, W_f), all images in one call."""
+        b, t, n = imgs.shape[:3]
         feats = self.neck(self.backbone(imgs.flatten(0, 2)))
         levels = [feats] if isinstance(feats, Tensor) else list(feats)
         return [f.view(b, t, n, *f.shape[1:]) for f in levels]

@@ -5,11 +5,14 @@
 
 For each seed, as ``make demo`` does after its data steps (``data/demo`` and its semantic cache
 must exist: run ``make demo`` first): stage 1 trains ``configs/demo/demo_baseline.py``, stage 2
-trains ``configs/demo/demo_tgrip.py`` from that seed's stage 1, and ``tools/test.py`` scores
-both on the test scene. The seed is ``randomness.seed`` (initialisation, augmentation, data
-order). Prints IoU and VPQ of both stages per seed, with mean and sample standard deviation,
-and the semantic top-1 of stage 2 per class, in %; ``--out`` stores them as fractions, and
-``--from-json`` prints a stored file again. Seed 0 repeats ``make demo``'s own run.
+trains ``configs/demo/demo_tgrip.py`` from that seed's stage 1, the control trains
+``configs/demo/demo_tgrip_no_head.py`` from it too (stage 2 without the semantic head: the same
+iterations, data and frozen modules), and ``tools/test.py`` scores all three on the test scene.
+The seed is ``randomness.seed`` (initialisation, augmentation, data order). Prints IoU and VPQ
+per seed, with mean and sample standard deviation, stage 2 against stage 1 and against the
+control, and the semantic top-1 of stage 2 per class, in %; ``--out`` stores them as fractions,
+and ``--from-json`` prints a stored file again (one without the control, too). Seed 0 repeats
+``make demo``'s own run.
 """
 import tgrip.process_env  # noqa: F401  (first: sets OpenMP waiting; imports no torch)
 import argparse
@@ -22,6 +25,7 @@ import sys
 
 TOOLS_DIR = osp.dirname(osp.dirname(osp.abspath(__file__)))
 BASELINE, TGRIP = 'configs/demo/demo_baseline.py', 'configs/demo/demo_tgrip.py'
+CONTROL = 'configs/demo/demo_tgrip_no_head.py'
 BEV_KEYS = ('bev/iou', 'bev/vpq')
 
 
@@ -49,22 +53,25 @@ def load_tool(name):
 
 
 def run_seed(seed: int, work_dir: str) -> dict:
-    """Train and test both stages of one seed; the two metric dicts."""
+    """Train and test stage 1, stage 2 and the control of one seed; their metric dicts."""
     import gc
     train, test = load_tool('train'), load_tool('test')
-    base_dir, tgrip_dir = osp.join(work_dir, 'baseline'), osp.join(work_dir, 'tgrip')
+    base_dir = osp.join(work_dir, 'baseline')
     seed_opt = f'randomness.seed={seed}'
     train.main([BASELINE, '--work-dir', base_dir, '--resume', '--cfg-options', seed_opt])
     gc.collect()
     stage1 = osp.join(base_dir, 'stage1.pth')
-    train.main([TGRIP, '--work-dir', tgrip_dir, '--resume', '--cfg-options', seed_opt,
-                f'load_from={stage1}'])
-    gc.collect()
-    best = sorted(glob.glob(osp.join(tgrip_dir, 'best_bev_vpq_*.pth')), key=osp.getmtime)
-    if not best:
-        raise FileNotFoundError(f'seed {seed}: no best_bev_vpq_*.pth in {tgrip_dir}')
-    results = dict(stage1=test.main([BASELINE, stage1]), stage2=test.main([TGRIP, best[-1]]))
-    gc.collect()
+    results = dict(stage1=test.main([BASELINE, stage1]))
+    for stage, config, name in (('stage2', TGRIP, 'tgrip'), ('control', CONTROL, 'no_head')):
+        stage_dir = osp.join(work_dir, name)
+        train.main([config, '--work-dir', stage_dir, '--resume', '--cfg-options', seed_opt,
+                    f'load_from={stage1}'])
+        gc.collect()
+        best = sorted(glob.glob(osp.join(stage_dir, 'best_bev_vpq_*.pth')), key=osp.getmtime)
+        if not best:
+            raise FileNotFoundError(f'seed {seed}: no best_bev_vpq_*.pth in {stage_dir}')
+        results[stage] = test.main([config, best[-1]])
+        gc.collect()
     return {stage: {k: float(v) for k, v in metrics.items() if isinstance(v, (int, float))}
             for stage, metrics in results.items()}
 
@@ -76,28 +83,35 @@ def spread(values) -> dict:
 
 
 def summarise(per_seed: dict) -> dict:
-    """Mean and sample std of IoU / VPQ per stage, of stage 2 - stage 1, and of the semantic
-    top-1 metrics of stage 2."""
+    """Mean and sample std of IoU / VPQ per stage, of stage 2 - stage 1 and stage 2 - control
+    (when the runs have the control), and of the semantic top-1 metrics of stage 2."""
     out = {}
-    for stage in ('stage1', 'stage2'):
+    runs = list(per_seed.values())
+    stages = ['stage1', 'stage2'] + (['control'] if all('control' in r for r in runs) else [])
+    for stage in stages:
         for key in BEV_KEYS:
-            out[f'{stage} {key}'] = spread(r[stage][key] for r in per_seed.values())
-    for key in BEV_KEYS:
-        out[f'stage2 - stage1 {key}'] = spread(r['stage2'][key] - r['stage1'][key]
-                                               for r in per_seed.values())
-    top1 = sorted(k for k in next(iter(per_seed.values()))['stage2'] if k.startswith('sem/top1'))
+            out[f'{stage} {key}'] = spread(r[stage][key] for r in runs)
+    for other in stages[:1] + stages[2:]:
+        for key in BEV_KEYS:
+            out[f'stage2 - {other} {key}'] = spread(r['stage2'][key] - r[other][key]
+                                                    for r in runs)
+    top1 = sorted(k for k in runs[0]['stage2'] if k.startswith('sem/top1'))
     for key in top1:
-        out[f'stage2 {key}'] = spread(r['stage2'][key] for r in per_seed.values())
+        out[f'stage2 {key}'] = spread(r['stage2'][key] for r in runs)
     return out
 
 
 def format_tables(per_seed: dict, summary: dict) -> str:
     """The per-seed and summary tables in % (the metrics are fractions)."""
-    lines = ['| seed | stage 1 IoU | stage 1 VPQ | stage 2 IoU | stage 2 VPQ | stage 2 top-1 |',
-             '|---|---|---|---|---|---|']
+    control = all('control' in r for r in per_seed.values())
+    head = '| seed | stage 1 IoU | stage 1 VPQ | stage 2 IoU | stage 2 VPQ | stage 2 top-1 |'
+    lines = [head + (' control IoU | control VPQ |' if control else ''),
+             '|---' * (8 if control else 6) + '|']
     for seed, r in per_seed.items():
-        values = (r['stage1']['bev/iou'], r['stage1']['bev/vpq'], r['stage2']['bev/iou'],
-                  r['stage2']['bev/vpq'], r['stage2'].get('sem/top1', float('nan')))
+        values = [r['stage1']['bev/iou'], r['stage1']['bev/vpq'], r['stage2']['bev/iou'],
+                  r['stage2']['bev/vpq'], r['stage2'].get('sem/top1', float('nan'))]
+        if control:
+            values += [r['control']['bev/iou'], r['control']['bev/vpq']]
         lines.append(f'| {seed} | ' + ' | '.join(f'{100 * v:.2f}' for v in values) + ' |')
     lines += ['', '| metric (%) | mean | std |', '|---|---|---|']
     lines += [f"| {k} | {100 * v['mean']:.2f} | {100 * v['std']:.2f} |"
