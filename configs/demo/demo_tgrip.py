@@ -26,7 +26,7 @@ test_dataloader = dict(dataset=dict(pipeline=test_pipeline))
 test_evaluator = [dict(type='BEVInstanceMetric'), dict(type='BEVSemanticMetric', threshold=None)]
 
 # the trunk at a tenth of stage 1's peak lr, the fresh head and loss weights at stage 1's
-max_epochs = 2  # 160 iterations
+max_epochs = 1  # 80 iterations (docs/benchmarks.md, "Demo settings")
 lr = 6e-4
 optim_wrapper = dict(optimizer=dict(lr=lr), paramwise_cfg=dict(custom_keys={
     'semantic_head': dict(lr_mult=10.0), 'loss_weighting': dict(lr_mult=10.0)}))
