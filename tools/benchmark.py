@@ -50,8 +50,8 @@ from mmengine.config import DictAction
 
 from tgrip.benchmarking import (THREAD_SETTINGS, bench_backends, bench_contention, bench_data,
                                 bench_gather_backward, bench_history_no_grad, bench_metric,
-                                bench_model, bench_teacher, bench_train_step, format_table,
-                                machine)
+                                bench_model, bench_step_breakdown, bench_teacher,
+                                bench_train_step, format_table, machine)
 
 
 def parse_args(argv=None):
@@ -70,7 +70,7 @@ def parse_args(argv=None):
                         choices=sorted(THREAD_SETTINGS),
                         help='--contention: only these settings (default: all)')
     parser.add_argument('--batch-sizes', type=int, nargs='+', default=[1],
-                        help='--model: batch sizes')
+                        help='--model, --step-breakdown: batch sizes')
     parser.add_argument('--precisions', nargs='+', choices=['fp32', 'bf16'], default=['fp32'],
                         help='--model: fp32 and / or bf16 autocast')
     parser.add_argument('--warmup', type=int, default=2, help='--model: untimed passes')
@@ -114,6 +114,11 @@ def parse_args(argv=None):
                         help='--model: one training step of the config\'s model built with '
                         'model.history_no_grad False and True (past frames without a graph), '
                         'interleaved over --repeats rounds')
+    parser.add_argument('--step-breakdown', action='store_true',
+                        help='--model: one training step per --batch-sizes entry, interleaved '
+                        'over --repeats rounds: the forward of each top-level part (backbone, '
+                        'neck, BEV encoder, temporal module, head), the backward, and the time '
+                        'per window against the first batch size')
     parser.add_argument('--threads', type=int, default=None,
                         help='torch intra-op threads (default: torch\'s); 1 gives stable CPU '
                         'figures on a shared machine')
@@ -162,6 +167,9 @@ def main(argv=None):
         if args.history_no_grad:
             rows += bench_history_no_grad(args.model, args.repeats, args.cfg_options,
                                           args.device)
+        if args.step_breakdown:
+            rows += bench_step_breakdown(args.model, args.batch_sizes, args.repeats,
+                                         args.cfg_options, args.device)
     if args.metric:
         rows += bench_metric(args.metric, args.windows, args.repeats, args.cfg_options)
     if args.contention:  # --repeats = rounds; 3 steps each (a demo-size step takes seconds)

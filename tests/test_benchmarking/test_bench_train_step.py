@@ -1,6 +1,6 @@
 """tgrip.benchmarking: one training step with and without activation checkpointing, and the
 deformable attention's gather backwards and the past frames without a graph timed in alternation
-(demo config, one round)."""
+and the step split into its parts per batch size (demo config, one round)."""
 import os.path as osp
 
 from conftest import REPO_ROOT
@@ -81,3 +81,30 @@ def test_history_no_grad_rows_time_the_model_without_and_with_it(tmp_path, monke
     assert calls == 2 * [(False, 3, True), (True, 2, False), (True, 1, True)]
     assert rows[0]['ratio'] == 1.0 and all(len(r['rounds_ms']) == 1 for r in rows)
     assert 'past frames: history_no_grad=True' in format_table(rows)
+
+
+def test_step_breakdown_times_every_part_per_batch_size(tmp_path):
+    """--step-breakdown: batch 1 and 2 alternated; the forward split into the network's
+    top-level parts (their sum within the forward), the per-window ratio against batch 1."""
+    import pytest
+
+    from tgrip.benchmarking import bench_step_breakdown, format_table
+    options = {'test_dataloader.dataset.data_root': f'{tmp_path}/'}
+    rows = bench_step_breakdown(DEMO_BASELINE, (1, 2), repeats=1, cfg_options=options,
+                                device='cpu')
+    assert [r['batch_size'] for r in rows] == [1, 2]
+    assert [r['img_shape'][0] for r in rows] == [1, 2]  # the batch really holds 2 windows
+    for r in rows:
+        assert set(r['parts_ms']) == {'backbone', 'neck', 'bev_encoder', 'temporal', 'head'}
+        assert all(v > 0 for v in r['parts_ms'].values())
+        assert sum(r['parts_ms'].values()) <= r['forward_ms'] + 1.0
+        assert r['latency_ms'] == pytest.approx(r['forward_ms'] + r['backward_ms'])
+        assert r['per_window_ms'] == pytest.approx(r['latency_ms'] / r['batch_size'])
+        assert len(r['rounds_ms']) == 1
+    assert rows[0]['per_window_ratio'] == 1.0
+    assert rows[1]['per_window_ratio'] == pytest.approx(
+        rows[1]['per_window_ms'] / rows[0]['per_window_ms'])
+    table = format_table(rows)
+    assert 'batch 2' in table and 'bev_encoder' in table
+    with pytest.raises(ValueError, match='batch-sizes'):
+        bench_step_breakdown(DEMO_BASELINE, (0,), repeats=1, cfg_options=options, device='cpu')

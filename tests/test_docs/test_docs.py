@@ -50,6 +50,10 @@ RUN_BY_TESTS = {
     r'python tools/benchmark\.py --model configs/demo/\S+ --history-no-grad': (
         'tests/test_benchmarking/test_bench_train_step.py',
         'test_history_no_grad_rows_time_the_model_without_and_with_it'),
+    r'python tools/benchmark\.py --model configs/demo/\S+ --no-streaming --modes network '
+    r'--step-breakdown': (
+        'tests/test_benchmarking/test_bench_train_step.py',
+        'test_step_breakdown_times_every_part_per_batch_size'),
     r'python tools/deployment/export_onnx\.py ': (
         'tests/test_deployment/test_onnx_export.py', 'test_export_tool_cli'),
     r'python tools/test\.py \S+ \S+ --backend ': (
@@ -57,7 +61,7 @@ RUN_BY_TESTS = {
         'test_test_tool_backend_gives_the_torch_metrics'),
     r'python tools/stream\.py \S+ \S+ --scene \S+ --backend ': (
         'tests/test_deployment/test_backend_tools.py', 'test_stream_tool_on_the_streaming_graphs'),
-    r'python tools/train\.py configs/demo/demo_baseline_curve\.py': (
+    r'python tools/train\.py configs/demo/demo_baseline_(curve|long)\.py': (
         'tests/test_tools/test_demo_curve.py', 'test_train_tool_runs_the_curve_config'),
     r'python tools/analysis_tools/bev_spectrum\.py configs/demo/': (
         'tests/test_tools/test_bev_spectrum.py', 'test_the_temporal_module_adds_the_patch_pattern'),

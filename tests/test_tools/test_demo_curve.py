@@ -1,6 +1,9 @@
-"""configs/demo/demo_baseline_curve.py (docs/benchmarks.md, "What limits the demo"): the demo's
-stage 1 with more epochs and a validation after each, and tools/train.py runs it."""
+"""configs/demo/demo_baseline_curve.py and demo_baseline_long.py (docs/benchmarks.md, "What limits
+the demo"): the demo's stage 1 with more epochs and a validation after each, and tools/train.py
+runs it."""
 import os.path as osp
+
+import pytest
 
 from conftest import REPO_ROOT
 from fixtures.tools import load_tool
@@ -8,6 +11,7 @@ from tgrip.utils import load_config
 
 CURVE = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline_curve.py')
 BASELINE = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline.py')
+LONG = osp.join(REPO_ROOT, 'configs', 'demo', 'demo_baseline_long.py')
 
 
 def test_the_curve_is_the_demo_stage_1_trained_longer():
@@ -20,12 +24,26 @@ def test_the_curve_is_the_demo_stage_1_trained_longer():
         assert curve.get(key) == demo.get(key), key
 
 
-def test_train_tool_runs_the_curve_config(demo_dataroot, tmp_path):
+def test_the_long_run_is_the_curve_on_longer_scenes_for_more_epochs():
+    long, curve = load_config(LONG), load_config(CURVE)
+    assert long.train_cfg.max_epochs == 9 and long.train_cfg.val_interval == 1
+    assert long.param_scheduler[0].end == 9 and long.param_scheduler[0].eta_max == curve.lr
+    for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
+        assert long[loader].dataset.data_root == 'data/demo_long/'
+        assert curve[loader].dataset.data_root == 'data/demo/'
+        assert dict(long[loader].dataset, data_root=None) == \
+            dict(curve[loader].dataset, data_root=None), loader
+    for key in ('model', 'optim_wrapper', 'nms_kernel', 'randomness'):
+        assert long.get(key) == curve.get(key), key
+
+
+@pytest.mark.parametrize('config', [CURVE, LONG], ids=['curve', 'long'])
+def test_train_tool_runs_the_curve_config(config, demo_dataroot, tmp_path):
     """One epoch of two windows on the conftest dataroot (its one val scene), validated."""
     root = demo_dataroot.rstrip('/') + '/'
     work = tmp_path / 'curve'
     load_tool('train').main([
-        CURVE, '--work-dir', str(work), '--cfg-options', 'train_cfg.max_epochs=1',
+        config, '--work-dir', str(work), '--cfg-options', 'train_cfg.max_epochs=1',
         'param_scheduler.0.end=1', f'train_dataloader.dataset.data_root={root}',
         'train_dataloader.dataset.indices=2', f'val_dataloader.dataset.data_root={root}',
         'val_dataloader.dataset.scenes=None'])

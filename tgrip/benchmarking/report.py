@@ -74,6 +74,15 @@ def format_table(rows) -> str:
                          f'past frames: {r["history"]} | median {r["latency_ms"]:.0f} ms = '
                          f'{r["ratio"]:.2f}x without it (rounds {r["rounds_ms"]} ms, '
                          'interleaved) |')
+        elif r['section'] == 'model' and r['mode'] == 'train_step' and 'breakdown' in r:
+            parts = ', '.join(f'{k} {v:.0f}' for k, v in r['parts_ms'].items())
+            lines.append(f'| model | {r["config"]} | one training step, batch '
+                         f'{r["batch_size"]}, {r["device"]}, imgs {r["img_hw"][0]}x'
+                         f'{r["img_hw"][1]}, BEV {r["bev_size"][0]}x{r["bev_size"][1]} | median '
+                         f'{r["latency_ms"]:.0f} ms (forward {r["forward_ms"]:.0f}: {parts}; '
+                         f'backward {r["backward_ms"]:.0f}), {r["per_window_ms"]:.0f} ms a '
+                         f'window = {r["per_window_ratio"]:.2f}x batch '
+                         f'{r["base_batch_size"]}\'s (rounds {r["rounds_ms"]} ms, interleaved) |')
         elif r['section'] == 'model' and r['mode'] == 'train_step':
             lines.append(f'| model | {r["config"]} | one training step, batch '
                          f'{r["batch_size"]}, {r["device"]}, imgs {r["img_hw"][0]}x'
