@@ -18,7 +18,6 @@ optimize=...)`` applies the step; the tools take it as ``--optimize fold_bn,wino
 (``tools/test.py``, ``tools/stream.py``; ``tools/benchmark.py --fast-cpu`` times it). The
 exported ONNX graphs are never optimised here: the runtimes fold and pick kernels themselves.
 """
-import difflib
 from typing import Dict, List, Optional, Union
 
 from mmengine.logging import print_log
@@ -26,6 +25,7 @@ from mmengine.model import is_model_wrapper
 from torch import nn
 
 from tgrip.models.layers import fold_batch_norms, use_fast_gelu, use_winograd_convs
+from tgrip.utils.names import did_you_mean
 
 __all__ = ['optimize_for_inference', 'optimize_options', 'tool_optimize_options',
            'OPTIMIZATIONS', 'OPTIMIZE_DEFAULTS', 'OPTIMIZE_REPORT_ATTR', 'OPTIMIZE_HELP']
@@ -50,10 +50,9 @@ Spec = Union[None, bool, str, List[str], tuple, Dict[str, bool]]
 def _check_names(names, what: str) -> None:
     for name in names:
         if name not in OPTIMIZATIONS:
-            near = difflib.get_close_matches(str(name), OPTIMIZATIONS, n=1)
             raise ValueError(f'{what}: unknown inference optimisation {name!r}'
-                             + (f'; did you mean {near[0]!r}?' if near else '')
-                             + f' (known: {", ".join(OPTIMIZATIONS)}, or "all")')
+                             f'{did_you_mean(name, OPTIMIZATIONS)}'
+                             f' (known: {", ".join(OPTIMIZATIONS)}, or "all")')
 
 
 def optimize_options(spec: Spec, what: str = 'optimize') -> Optional[Dict[str, bool]]:

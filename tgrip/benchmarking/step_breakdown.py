@@ -50,7 +50,6 @@ def bench_step_breakdown(config: str, batch_sizes=(1, 2), repeats: int = 3, cfg_
     import torch
     from mmengine.registry import init_default_scope
 
-    from tgrip.registry import MODELS
     from tgrip.utils import register_all_modules
     register_all_modules(init_default_scope=False)
     if not batch_sizes or any(int(b) < 1 for b in batch_sizes):
@@ -66,8 +65,7 @@ def bench_step_breakdown(config: str, batch_sizes=(1, 2), repeats: int = 3, cfg_
         model, batch, source = _model_inputs(cfg, int(bs), dev)
         if state is None:
             state = copy.deepcopy(model.state_dict())
-        else:
-            model = MODELS.build(copy.deepcopy(dict(cfg.model)))
+        else:  # the same weights for every batch size
             model.load_state_dict(state)
         model = model.to(dev).train()
         inputs = model.data_preprocessor(batch, True)['inputs']

@@ -5,16 +5,16 @@ mmengine merges any ``--cfg-options`` key, known or not, so a typo (``semantic_c
 used to add an unused entry and the run went on with the old value. :func:`check_cfg_options`
 refuses such keys first, naming the nearest valid one.
 """
-import difflib
 import importlib.util
 import os.path as osp
 import sys
-from typing import Iterable, Optional
+from typing import Optional
 
 from mmengine.config import Config
 from mmengine.utils import import_modules_from_strings
 
 from .grid_refs import resolve_grid_refs
+from .names import nearest_name
 from .semantic_refs import resolve_semantic_refs
 
 __all__ = ['load_config', 'resolve_config_refs', 'check_cfg_options', 'config_from_text',
@@ -150,11 +150,6 @@ def _example(top: str, rest: str) -> str:
     return f'{top}.{rest}' if rest else top
 
 
-def _nearest(name: str, candidates: Iterable[str]) -> Optional[str]:
-    close = difflib.get_close_matches(name, [str(c) for c in candidates], n=1, cutoff=0.6)
-    return close[0] if close else None
-
-
 def check_cfg_options(cfg: Config, options: dict) -> None:
     """Raise :class:`UnknownConfigKeyError` for a ``--cfg-options`` key that names nothing.
 
@@ -205,7 +200,7 @@ def check_cfg_options(cfg: Config, options: dict) -> None:
                 top_level = top_level or _runner_arguments()
                 if leaf and part in top_level:
                     break
-            near = _nearest(part, candidates)
+            near = nearest_name(part, candidates)
             scope = f'{where} has no "{part}"' if where else f'the config has no "{part}"'
             hint = (f'; did you mean "{".".join(parts[:depth] + [near])}"?' if near else
                     f'; its keys are: {", ".join(sorted(map(str, node.keys()))[:20])}')

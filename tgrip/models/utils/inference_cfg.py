@@ -1,6 +1,6 @@
 """The detector's ``test_cfg`` check: inference switches only, the former rewrite keys refused
 with the way to the optimisation step that replaced them."""
-import difflib
+from tgrip.utils.names import did_you_mean
 
 __all__ = ['check_test_cfg', 'MOVED_TEST_CFG_KEYS']
 
@@ -27,8 +27,6 @@ def check_test_cfg(test_cfg: dict) -> dict:
                          '(e.g. --cfg-options model.postprocess.conf_threshold=0.2)')
     for key in test_cfg:
         if key not in KNOWN_KEYS:
-            near = difflib.get_close_matches(str(key), KNOWN_KEYS, n=1)
-            raise ValueError(f'TGRIP: unknown test_cfg key {key!r}'
-                             + (f'; did you mean {near[0]!r}?' if near else '')
-                             + f' (known: {", ".join(KNOWN_KEYS)})')
+            raise ValueError(f'TGRIP: unknown test_cfg key {key!r}{did_you_mean(key, KNOWN_KEYS)}'
+                             f' (known: {", ".join(KNOWN_KEYS)})')
     return test_cfg
