@@ -61,8 +61,10 @@ RUN_BY_TESTS = {
         'test_test_tool_backend_gives_the_torch_metrics'),
     r'python tools/stream\.py \S+ \S+ --scene \S+ --backend ': (
         'tests/test_deployment/test_backend_tools.py', 'test_stream_tool_on_the_streaming_graphs'),
-    r'python tools/train\.py configs/demo/demo_baseline_(curve|long)\.py': (
+    r'python tools/train\.py configs/demo/demo_baseline_(curve|long|curve_hires)\.py': (
         'tests/test_tools/test_demo_curve.py', 'test_train_tool_runs_the_curve_config'),
+    r'python tools/analysis_tools/range_bands\.py configs/demo/': (
+        'tests/test_tools/test_range_bands.py', 'test_the_whole_grid_band_is_the_metric'),
     r'python tools/analysis_tools/bev_spectrum\.py configs/demo/': (
         'tests/test_tools/test_bev_spectrum.py', 'test_the_temporal_module_adds_the_patch_pattern'),
     r'python tools/analysis_tools/numerics_check\.py': (
