@@ -16,6 +16,7 @@ from .step_breakdown import bench_step_breakdown
 from .teacher import NUSCENES_TRAINVAL, bench_teacher, store_bytes
 
 __all__ = ['bench_data', 'bench_teacher', 'bench_model', 'bench_train_step',
-           'bench_gather_backward', 'bench_history_no_grad', 'bench_step_breakdown', 'bench_metric', 'bench_contention',
+           'bench_gather_backward', 'bench_history_no_grad', 'bench_step_breakdown',
+           'bench_metric', 'bench_contention',
            'THREAD_SETTINGS', 'format_table', 'machine', 'store_bytes', 'NUSCENES_TRAINVAL',
            'bench_backends', 'BENCH_BACKENDS']

@@ -113,11 +113,10 @@ def window_sums(sample, masks, iou_threshold=0.5):
     for name, (kind, mask) in masks.items():
         m = torch.from_numpy(mask)
         keep = lambda x: x * m  # noqa: E731  (cells outside: background in both)
-        seg = semantic_window_stats(keep(maps['pred_segmentation']),
-                                    keep(maps['gt_segmentation']))
+        gt_seg = keep(maps['gt_segmentation'])
+        seg = semantic_window_stats(keep(maps['pred_segmentation']), gt_seg)
         row = dict(kind=kind, seg_tp=int(seg['tp'].sum()), seg_fp=int(seg['fp'].sum()),
-                   seg_fn=int(seg['fn'].sum()),
-                   gt_cells=int((keep(maps['gt_segmentation']) == 1).sum()))
+                   seg_fn=int(seg['fn'].sum()), gt_cells=int((gt_seg == 1).sum()))
         if kind == 'square':
             vpq = vpq_window_stats(keep(maps['pred_instance']), keep(maps['gt_instance']),
                                    iou_threshold)
@@ -146,7 +145,6 @@ def pool(per_window):
 
 def main(argv=None):
     args = parse_args(argv)
-    import torch
     from mmengine.dataset import pseudo_collate
     from tqdm import tqdm
 
@@ -159,14 +157,14 @@ def main(argv=None):
     dataset = DATASETS.build(dataset_cfg)
     masks = band_masks(cell_distance(cfg.bev_grid), args.half_widths)
     per_window, spans = [], None
-    with torch.no_grad():
-        for i in tqdm(range(len(dataset)), desc=f'{args.split} windows', unit='window'):
-            batch = model.data_preprocessor(pseudo_collate([dataset[i]]), False)
-            sample = model.predict(batch['inputs'], batch['data_samples'])[0]
-            per_window.append(window_sums(sample, masks))
-            if spans is None:
-                raw = dataset[i]['inputs']
-                spans = row_span(raw['cam2img'][-1], raw['cam2ego'][-1], args.half_widths)
+    for i in tqdm(range(len(dataset)), desc=f'{args.split} windows', unit='window'):
+        item = dataset[i]
+        if spans is None:  # the test pipeline does not augment: one window's cameras suffice
+            spans = row_span(item['inputs']['cam2img'][-1], item['inputs']['cam2ego'][-1],
+                             args.half_widths)
+        batch = model.data_preprocessor(pseudo_collate([item]), False)
+        sample = model.predict(batch['inputs'], batch['data_samples'])[0]  # no_grad inside
+        per_window.append(window_sums(sample, masks))
     rows = pool(per_window)
     ring_rows = [r for r in rows if r['kind'] == 'ring']
     for r, column in zip(ring_rows, zip(*spans)):
